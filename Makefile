@@ -1,0 +1,43 @@
+# Two commands for a fresh machine: `make demo` and `make test`. Each creates .venv and
+# installs the pinned dependencies on first use; later runs reuse them (a stamp file records
+# the inputs, so nothing is reinstalled unless a requirements file or setup.py changes).
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.smc_stewart-installed
+DEPS := requirements/constraints.txt requirements/runtime.txt requirements/test.txt \
+        setup.py setup.cfg package.xml
+DEMO_OUT ?= demo_out
+
+# The pip-installed ROS 2 wheels keep their ament index inside the venv.
+export AMENT_PREFIX_PATH ?= $(abspath $(VENV))
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.PHONY: all install demo test lint clean
+
+all: test
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(BIN)/python $(DEPS)
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt \
+		-r requirements/runtime.txt -r requirements/test.txt
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/smc-stewart demo --out $(DEMO_OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check smc_stewart test scripts launch
+	$(BIN)/ruff format --check smc_stewart test scripts launch
+
+clean:
+	rm -rf build install log .pytest_cache .ruff_cache *.egg-info

@@ -1,0 +1,1 @@
+"""Verbs of the umbrella ``smc-stewart`` command, one module per group of verbs."""

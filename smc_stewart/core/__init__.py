@@ -1,0 +1,1 @@
+"""Pure numpy core: geometry, kinematics, trajectories, plants and control laws (no rclpy)."""

@@ -1,0 +1,1 @@
+"""Bridge back-ends: simulated limb plants and CANopen CiA 402 drives."""

@@ -1,0 +1,1 @@
+"""Thin rclpy shells around core objects: parameters, topics and timing."""

@@ -1,0 +1,13 @@
+"""The ``recorder`` ROS executable: record topics to a rosbag2 MCAP bag."""
+
+import sys
+
+from smc_stewart.nodes._pending import pending_main
+
+
+def main(argv=None) -> int:
+    return pending_main('recorder', 'record topics to a rosbag2 MCAP bag', 6, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

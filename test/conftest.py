@@ -1,0 +1,73 @@
+"""Session-wide test set-up: deterministic hypothesis, an isolated ROS domain, process control.
+
+Fixtures:
+- ``ros_domain``: the session's exclusive ROS_DOMAIN_ID (already exported in os.environ
+  together with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so children inherit it).
+- ``ros_processes``: a :class:`ros_harness.ProcessGroup`; every process started through it is
+  stopped by PID when the test ends, and its output is attached to a failing test's report.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+import ros_harness
+
+settings.register_profile(
+    'ci',
+    derandomize=True,
+    deadline=None,
+    max_examples=200,
+    suppress_health_check=[HealthCheck.too_slow],
+    print_blob=True,
+)
+settings.load_profile('ci')
+
+_LEASE: ros_harness.DomainLease | None = None
+_LOG_DIR = Path(tempfile.mkdtemp(prefix='smc_stewart_test_ros_logs_'))
+
+
+def pytest_configure(config):
+    global _LEASE
+    _LEASE = ros_harness.DomainLease()
+    ros_harness.isolate_environment(_LEASE.domain_id, _LOG_DIR)
+
+
+def pytest_unconfigure(config):
+    if _LEASE is not None:
+        _LEASE.release()
+
+
+def pytest_report_header(config):
+    if _LEASE is not None:
+        return f'ROS_DOMAIN_ID={_LEASE.domain_id} (exclusive), discovery LOCALHOST'
+    return None
+
+
+@pytest.fixture(scope='session')
+def ros_domain() -> int:
+    assert _LEASE is not None
+    return _LEASE.domain_id
+
+
+@pytest.fixture
+def ros_processes(tmp_path, ros_domain):
+    group = ros_harness.ProcessGroup(tmp_path)
+    yield group
+    group.stop_all()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    group = getattr(item, 'funcargs', {}).get('ros_processes')
+    if rep.when == 'call' and rep.failed and group is not None:
+        rep.sections.append(('managed processes', group.report()))
