@@ -22,6 +22,7 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): $(BIN)/python $(DEPS)
+	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt pip
 	$(BIN)/python -m pip install --quiet -c requirements/constraints.txt \
 		-r requirements/runtime.txt -r requirements/test.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
