@@ -19,25 +19,13 @@ from collections.abc import Sequence
 from smc_stewart import __version__
 
 # Modules under smc_stewart.commands that provide verbs (each has ``register(subparsers)``).
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design']
 
 # Verbs of the contract (ARCHITECTURE.md section 3) whose implementation has not landed yet:
 # verb -> (one-line help, the issue that delivers it). They are listed in --help and say so
 # plainly when called, with exit code 2, instead of pretending to work.
 PLANNED_VERBS: dict[str, tuple[str, int]] = {
-    'launch': ('start the whole graph (trajectory, 6 limb controllers, bridge)', 5),
-    'send-pose': ('publish one pose setpoint and wait for acceptance', 5),
-    'demo': ('the thesis platform experiment in lockstep simulation, bag and metrics', 5),
-    'record': ('record topics to a rosbag2 MCAP bag directory', 6),
-    'play': ('replay a bag with its original timing and QoS', 6),
-    'info': ('topics, types, counts and duration of a bag', 6),
-    'plot': ('reference vs measured pose and tracking errors of a bag', 6),
-    'export': ('per-topic CSV export of a bag', 6),
-    'bag': ('bag maintenance (recover)', 6),
     'bench': ('real-time rate and tracking benchmarks', 7),
-    'ik': ('inverse kinematics of one pose', 3),
-    'fk': ('forward kinematics of six limb lengths', 3),
-    'design': ('closed-loop poles and margins of every loop at a rate', 4),
     'verify-kinematics': ('check our kinematics against an independent MuJoCo model', 9),
 }
 

@@ -142,7 +142,7 @@ class ProcessGroup:
         self.processes: list[ManagedProcess] = []
 
     def start(self, args: Sequence[str], name: str | None = None, env: dict | None = None):
-        name = name or f'proc{len(self.processes)}'
+        name = f'{name or "proc"}_{len(self.processes)}'  # unique: logs are never overwritten
         proc = ManagedProcess(args, self.log_dir, name, env)
         self.processes.append(proc)
         return proc

@@ -1,12 +1,428 @@
-"""The ``bridge`` ROS executable: simulated limb plants or CANopen drives."""
+"""The ``bridge`` node: the plant side of the loop (simulated limbs or CANopen drives).
+
+Every tick (ARCHITECTURE.md section 2): let one period pass with the applied outputs
+(:meth:`Backend.advance`), sample the sensors and publish ``/limbs/state`` and the measured
+pose ``/platform/pose`` (forward kinematics of the measured tip elongations, seeded by the
+previous pose), then apply the newest command of every limb, or hold all limbs when the
+watchdog says so. A command computed from the sample of tick k is thus applied from tick
+k+1 (one period of transport delay).
+
+Timing: real time ticks on a steady-clock timer at ``rate_hz``. Lockstep (``use_sim_time``)
+owns ``/clock``: tick k+1 happens only when the six commands for tick k arrived (or after the
+bounded wait ``lockstep.timeout_s``), so a run is reproducible whatever the machine load.
+
+``/limbs/state`` also carries, in ``effort``, the outputs that act during the coming period:
+motor current (A) on ``limb_<i>_macro`` and piezo voltage (V) on ``limb_<i>_tip``, exactly
+as commanded (the drive may clip further) or the hold values. A controller compares them with
+its own last command to know, in the tick data itself, whether it was applied: that keeps
+its integrators from winding up during a hold and makes the restart bumpless.
+"""
+
+from __future__ import annotations
 
 import sys
+import time
 
-from smc_stewart.nodes._pending import pending_main
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from smc_stewart.core.geometry import PlatformGeometry
+from smc_stewart.core.kinematics import ForwardKinematicsError, Pose, forward_kinematics
+from smc_stewart.core.loop_timing import PeriodMonitor, SampleWindow
+from smc_stewart.core.params import (
+    ConfigError,
+    require_bool,
+    require_float,
+    require_int,
+    require_str,
+)
+from smc_stewart.core.watchdog import CommandWatchdog, WatchdogState
+from smc_stewart.nodes import messages as m
+from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+from smc_stewart.nodes.markers import platform_markers
+
+DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge')
+NS_PER_S = 1_000_000_000
+
+
+class BridgeSettings:
+    """Validated bridge parameters (everything else belongs to the back-end)."""
+
+    def __init__(self, params: dict) -> None:
+        self.rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
+        self.period_ns = int(round(NS_PER_S / self.rate_hz))
+        self.backend = require_str(params, 'backend', choices=('sim', 'canopen'))
+        self.stale_limit = require_int(
+            params, 'watchdog.stale_limit_periods', min_value=1, max_value=10000
+        )
+        self.resend_s = require_float(params, 'lockstep.resend_s', min_value=0.001)
+        self.timeout_s = require_float(params, 'lockstep.timeout_s', min_value=0.001)
+        if self.timeout_s < self.resend_s:
+            raise ConfigError(
+                f"parameter 'lockstep.timeout_s' = {self.timeout_s}: must be >= "
+                f"'lockstep.resend_s' = {self.resend_s}"
+            )
+        self.diagnostics_period_s = require_float(params, 'diagnostics_period_s', min_value=0.01)
+        self.markers_period_s = require_float(params, 'markers_period_s', min_value=0.0)
+        self.autostart = require_bool(params, 'lockstep.autostart')
+
+
+def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
+    """The back-end named by ``backend`` (imported lazily: canopen pulls python-can)."""
+    if kind == 'sim':
+        from smc_stewart.hardware.sim import SimBackend
+
+        return SimBackend(params, geometry)
+    try:
+        from smc_stewart.hardware.canopen_backend import CanopenBackend
+    except ImportError as exc:
+        raise ConfigError(
+            "parameter 'backend' = 'canopen': the CANopen back-end is not available in this "
+            f'version ({exc})'
+        ) from exc
+    return CanopenBackend(params, geometry)
+
+
+class BridgeNode(Node):
+    """Owns the back-end, the tick, the watchdog and the measured-pose estimate."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('bridge', **kwargs)
+        params = declare_params(self, DEFAULT_FILES, self._validate)
+        self._settings = BridgeSettings(params)
+        s = self._settings
+        self._geometry = PlatformGeometry.from_params(params)
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._backend = make_backend(params, self._geometry, s.backend)
+        n = self._backend.n_limbs
+        self._watchdog = CommandWatchdog(n, s.stale_limit)
+
+        # Newest command per limb (tick index, current, voltage).
+        self._cmd_tick = np.full(n, -1, dtype=np.int64)
+        self._cmd_current = np.zeros(n)
+        self._cmd_voltage = np.zeros(n)
+        self._tick = -1
+        self._tick_stamp_ns: dict[int, int] = {}
+        self._tick_sent_mono: dict[int, float] = {}
+        self._pose = Pose.home(self._geometry)
+        self._true_pose = Pose.home(self._geometry)
+        self._fk_failures = 0
+        self._unknown_stamp = 0
+        self._lockstep_timeouts = 0
+        self._resends = 0
+        self._resends_this_tick = 0
+        self._last_state_mono = time.monotonic()
+        self._period = PeriodMonitor(1.0 / s.rate_hz)
+        self._latency_s = SampleWindow(4096)
+        self._on_time = 0
+        self._late = 0
+
+        qos = m.CONTROL_QOS
+        self._state_pub = self.create_publisher(JointState, m.LIMBS_STATE, qos)
+        self._pose_pub = self.create_publisher(PoseStamped, m.POSE_MEASURED, qos)
+        self._true_pose_pub = (
+            self.create_publisher(PoseStamped, m.POSE_TRUE, qos) if s.backend == 'sim' else None
+        )
+        self._clock_pub = self.create_publisher(ClockMsg, m.CLOCK, qos) if self._lockstep else None
+        self._enabled_pub = self.create_publisher(Bool, m.ENABLED, m.LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
+        self._markers_pub = self.create_publisher(MarkerArray, m.MARKERS, 10)
+        for limb in range(1, n + 1):
+            self.create_subscription(
+                JointState,
+                m.command_topic(limb),
+                lambda msg, index=limb - 1: self._on_command(index, msg),
+                qos,
+            )
+        self.create_service(Trigger, m.ENABLE_SERVICE, self._on_enable)
+        self.create_service(Trigger, m.START_SERVICE, self._on_start)
+
+        self._state_msg = m.make_joint_state(m.STATE_JOINTS, frame_id=m.BASE_FRAME)
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = m.BASE_FRAME
+        self._true_pose_msg = PoseStamped()
+        self._true_pose_msg.header.frame_id = m.BASE_FRAME
+        self._clock_msg = ClockMsg()
+        self._enabled_state: bool | None = None
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self._lockstep:
+            # Poll for the lockstep deadlines; the tick itself is driven by command arrival.
+            self.create_timer(min(s.resend_s, 0.02), self._lockstep_poll, clock=steady)
+        else:
+            self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady)
+        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        if s.markers_period_s > 0:
+            self.create_timer(s.markers_period_s, self._publish_markers, clock=steady)
+        self._publish_enabled()
+        self.get_logger().info(
+            f'bridge up: backend={s.backend}, {s.rate_hz:g} Hz, '
+            f'{"lockstep (owns /clock)" if self._lockstep else "real time"}, '
+            f'watchdog {s.stale_limit} periods'
+        )
+        if self._lockstep and s.autostart:
+            self._advance_tick()
+
+    @staticmethod
+    def _validate(params: dict) -> None:
+        BridgeSettings(params)
+        PlatformGeometry.from_params(params)
+
+    # ---- the tick ------------------------------------------------------------------------
+
+    def _stamp_ns(self, tick: int) -> int:
+        if self._lockstep:
+            return tick * self._settings.period_ns
+        return self.get_clock().now().nanoseconds
+
+    def _advance_tick(self) -> None:
+        """One loop period: advance the plant, sample, publish, apply the next outputs."""
+        now = time.monotonic()
+        self._period.tick(now)
+        if self._tick >= 0:
+            self._backend.advance()
+            if self._cmd_tick.min() >= self._tick:
+                self._on_time += 1
+            else:
+                self._late += 1
+        self._tick += 1
+        k = self._tick
+        stamp_ns = self._stamp_ns(k)
+        self._tick_stamp_ns[k] = stamp_ns
+        self._tick_sent_mono[k] = now
+        self._tick_stamp_ns.pop(k - 256, None)
+        self._tick_sent_mono.pop(k - 256, None)
+        macro, tip = self._backend.read()
+        # Outputs first, so the state message reports what acts during the coming period:
+        # a controller whose own last command is not what it finds there knows, at this
+        # very tick (deterministically in lockstep), that it was held, and restarts bumpless.
+        self._apply_outputs(k)
+        self._publish_state(stamp_ns, macro, tip)
+        self._update_pose(stamp_ns, tip)
+        self._last_state_mono = now
+        self._resends_this_tick = 0
+
+    def _publish_state(self, stamp_ns: int, macro: np.ndarray, tip: np.ndarray) -> None:
+        if self._clock_pub is not None:
+            m.ns_to_stamp(stamp_ns, self._clock_msg.clock)
+            self._clock_pub.publish(self._clock_msg)
+        msg = self._state_msg
+        m.ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.position = np.column_stack((macro, tip)).ravel().tolist()
+        msg.effort = (
+            np.column_stack((self._backend.applied_current_a, self._backend.applied_voltage_v))
+            .ravel()
+            .tolist()
+        )
+        self._state_pub.publish(msg)
+
+    def _update_pose(self, stamp_ns: int, tip: np.ndarray) -> None:
+        g = self._geometry
+        try:
+            fk = forward_kinematics(g, g.home_lengths_m + tip, seed=self._pose)
+            self._pose = fk.pose
+        except ForwardKinematicsError as exc:
+            self._fk_failures += 1
+            if self._fk_failures == 1 or self._fk_failures % 1000 == 0:
+                self.get_logger().error(f'measured pose: {exc}')
+            return
+        m.fill_pose(self._pose_msg, self._pose.position_m, self._pose.quaternion_xyzw, stamp_ns)
+        self._pose_pub.publish(self._pose_msg)
+        if hasattr(self._backend, 'set_platform_pose'):
+            self._backend.set_platform_pose(self._pose.position_m, self._pose.rotation)
+        true_tip = self._backend.true_tip_position_m()
+        if self._true_pose_pub is not None and true_tip is not None:
+            try:
+                fk = forward_kinematics(g, g.home_lengths_m + true_tip, seed=self._true_pose)
+            except ForwardKinematicsError:
+                return
+            self._true_pose = fk.pose
+            m.fill_pose(
+                self._true_pose_msg,
+                self._true_pose.position_m,
+                self._true_pose.quaternion_xyzw,
+                stamp_ns,
+            )
+            self._true_pose_pub.publish(self._true_pose_msg)
+
+    def _apply_outputs(self, k: int) -> None:
+        """Outputs for the period starting at tick k: commands of tick k-1, or the hold."""
+        before = self._watchdog.state
+        fault = self._backend.check_faults()
+        if fault:
+            self._watchdog.fault(fault)
+        state = self._watchdog.update(k - 1) if k > 0 else self._watchdog.state
+        if state == WatchdogState.RUNNING:
+            self._backend.apply(self._cmd_current, self._cmd_voltage)
+        else:
+            self._backend.hold()
+        if state != before:
+            if state == WatchdogState.HOLDING:
+                self.get_logger().error(f'SAFE HOLD: {self._watchdog.reason}')
+            elif state == WatchdogState.RUNNING:
+                self.get_logger().info('all limbs commanded: running')
+            self._publish_diagnostics()
+        self._publish_enabled()
+
+    def _publish_enabled(self) -> None:
+        enabled = self._watchdog.motion_allowed
+        if enabled != self._enabled_state:
+            self._enabled_state = enabled
+            self._enabled_pub.publish(Bool(data=enabled))
+
+    # ---- commands and lockstep ------------------------------------------------------------
+
+    def _on_command(self, index: int, msg: JointState) -> None:
+        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+        tick = self._tick_of(stamp_ns)
+        if tick is None:
+            self._unknown_stamp += 1
+            return
+        try:
+            current, voltage = float(msg.effort[0]), float(msg.effort[1])
+        except (IndexError, TypeError, ValueError):
+            self._unknown_stamp += 1
+            return
+        if not (np.isfinite(current) and np.isfinite(voltage)):
+            # A non-finite command is never applied: the limb stays stale and the watchdog
+            # holds all limbs if it persists.
+            self._unknown_stamp += 1
+            return
+        if tick < self._cmd_tick[index]:
+            return
+        self._cmd_tick[index] = tick
+        self._cmd_current[index] = current
+        self._cmd_voltage[index] = voltage
+        self._watchdog.command_received(index, tick)
+        sent = self._tick_sent_mono.get(tick)
+        if sent is not None and tick == self._tick:
+            self._latency_s.add(time.monotonic() - sent)
+        if self._lockstep and tick == self._tick and self._cmd_tick.min() >= self._tick:
+            self._advance_tick()
+
+    def _tick_of(self, stamp_ns: int) -> int | None:
+        if self._lockstep:
+            tick, rem = divmod(stamp_ns, self._settings.period_ns)
+            return int(tick) if rem == 0 and 0 <= tick <= self._tick else None
+        for k in range(self._tick, max(self._tick - 256, -1), -1):
+            if self._tick_stamp_ns.get(k) == stamp_ns:
+                return k
+        return None
+
+    def _lockstep_poll(self) -> None:
+        if self._tick < 0:
+            return  # not started (lockstep.autostart false, /bridge/start not called yet)
+        waited = time.monotonic() - self._last_state_mono
+        if waited >= self._settings.timeout_s:
+            missing = [i + 1 for i in np.flatnonzero(self._cmd_tick < self._tick)]
+            self._lockstep_timeouts += 1
+            if self._lockstep_timeouts == 1 or self._lockstep_timeouts % 100 == 0:
+                self.get_logger().warning(
+                    f'lockstep tick {self._tick}: no command from limb(s) {missing} within '
+                    f'{self._settings.timeout_s:g} s; advancing without them'
+                )
+            self._advance_tick()
+        elif waited >= self._settings.resend_s * (self._resends_this_tick + 1):
+            # Republish the same tick (same stamp, same data): a lost message is recovered,
+            # and nodes answer a duplicate from their cache without stepping twice.
+            self._resends += 1
+            self._resends_this_tick += 1
+            if self._clock_pub is not None:
+                self._clock_pub.publish(self._clock_msg)
+            self._state_pub.publish(self._state_msg)
+
+    def _on_start(self, _request, response):
+        if self._tick >= 0:
+            response.success, response.message = True, f'already ticking (tick {self._tick})'
+        else:
+            self._advance_tick()
+            response.success, response.message = True, 'started'
+        return response
+
+    def _on_enable(self, _request, response):
+        ok, reason = self._watchdog.enable(max(self._tick - 1, 0))
+        response.success = ok
+        response.message = reason
+        level = self.get_logger().info if ok else self.get_logger().warning
+        level(f'enable requested: {reason}')
+        self._publish_enabled()
+        return response
+
+    # ---- diagnostics ---------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        wd = self._watchdog
+        level = {
+            WatchdogState.RUNNING: DiagnosticStatus.OK,
+            WatchdogState.WAITING: DiagnosticStatus.WARN,
+            WatchdogState.HOLDING: DiagnosticStatus.ERROR,
+        }[wd.state]
+        message = {
+            WatchdogState.RUNNING: 'running',
+            WatchdogState.WAITING: wd.reason,
+            WatchdogState.HOLDING: f'SAFE HOLD: {wd.reason}',
+        }[wd.state]
+        latency = self._latency_s
+        values = {
+            'state': wd.state,
+            'tick': self._tick,
+            'mode': 'lockstep' if self._lockstep else 'real time',
+            'backend': self._settings.backend,
+            **self._period.summary(),
+            'ticks_commands_on_time': self._on_time,
+            'ticks_commands_late': self._late,
+            'command_latency_p50_us': latency.percentile(50) * 1e6,
+            'command_latency_p99_us': latency.percentile(99) * 1e6,
+            'command_age_periods': np.maximum(wd.age_ticks(max(self._tick, 0)), 0).tolist(),
+            'holds': wd.hold_count,
+            'rejected_commands': self._unknown_stamp,
+            'lockstep_timeouts': self._lockstep_timeouts,
+            'lockstep_resends': self._resends,
+            'fk_failures': self._fk_failures,
+            'pose_position_m': self._pose.position_m.tolist(),
+            **self._backend.diagnostics(),
+        }
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [m.diagnostic_status('bridge', level, message, values)]
+        self._diag_pub.publish(array)
+
+    def _publish_markers(self) -> None:
+        stamp = m.ns_to_stamp(self._tick_stamp_ns.get(self._tick, 0))
+        self._markers_pub.publish(
+            platform_markers(self._geometry, self._pose, stamp, self._watchdog.motion_allowed)
+        )
+
+    def safe_stop(self) -> None:
+        """Hold every limb and release the back-end (called before the node is destroyed)."""
+        self._backend.hold()
+        self._backend.close()
+        self.get_logger().info('bridge stopped: all limbs held')
+
+
+def _shutdown(nodes) -> None:
+    for node in nodes:
+        if isinstance(node, BridgeNode):
+            node.safe_stop()
 
 
 def main(argv=None) -> int:
-    return pending_main('bridge', 'simulated limb plants or CANopen drives', 5, argv)
+    args = parse_node_args(
+        'bridge',
+        'Simulated dual-stage limbs or CANopen drives: publishes /limbs/state, /platform/pose '
+        'and, in lockstep (use_sim_time:=true), /clock. Parameters: config/bridge.yaml, '
+        'limb.yaml, platform.yaml, system.yaml (override with --ros-args --params-file F).',
+        argv,
+    )
+    return run_nodes([BridgeNode], args, on_shutdown=_shutdown)
 
 
 if __name__ == '__main__':

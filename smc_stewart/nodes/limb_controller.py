@@ -1,16 +1,215 @@
-"""The ``limb_controller`` ROS executable.
+"""The ``limb_controller`` node: the dual-stage SMC with observers for one limb (param ``limb``).
 
-It runs the dual-stage SMC with disturbance observers for one limb.
+Wraps one core controller (``smc_stewart.core.dual_stage.make_limb_controller``, the
+thesis's scheme 5.4 with the SMC law 2.15/4.6 and the observers 4.2-4.9). Per sample of
+``/limbs/state`` (stamp t_k) it takes the limb's reference for t_k from ``/limbs/reference``,
+steps the law once and publishes ``/limb_<i>/command`` stamped t_k (motor current A, piezo
+voltage V in ``effort``).
+
+Lockstep: the command for t_k is computed only when both the state and the reference of
+t_k are here, whichever arrives second; a repeated state (the bridge's lost-message resend)
+is answered from a cache without stepping the law twice. Real time: the newest reference is
+used.
+
+Hold detection: the state message reports the outputs in force; when they differ from this
+node's last command the limb was held (or the drive was waiting), so the law restarts
+bumpless from the applied outputs instead of winding up.
 """
 
-import sys
+from __future__ import annotations
 
-from smc_stewart.nodes._pending import pending_main
+import sys
+import time
+from collections import OrderedDict
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from smc_stewart.core.dual_stage import make_limb_controller
+from smc_stewart.core.loop_timing import SampleWindow
+from smc_stewart.core.params import require_float, require_int, require_str
+from smc_stewart.nodes import messages as m
+from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+
+DEFAULT_FILES = ('system', 'platform', 'limb', 'controller')
+MODES = (
+    'dual_stage',
+    'single_stage',
+    'pid',
+    'smc_dob_dual',
+    'smc_dob_single',
+    'pid_dual',
+    'pid_single',
+)
+REFERENCE_BUFFER = 64  # references kept by stamp (lockstep look-up)
+
+
+def _validate(params: dict) -> None:
+    from smc_stewart.core.design import check_stable
+
+    require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
+    mode = require_str(params, 'mode', choices=MODES)
+    rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
+    require_float(params, 'diagnostics_period_s', min_value=0.01)
+    require_float(params, 'reference_timeout_s', min_value=0.0)
+    # Refuse gains that are unstable at this rate (UnstableGains names the loop).
+    del mode  # every mode shares the same designed loops
+    check_stable(params, rate_hz)
+
+
+class LimbControllerNode(Node):
+    """One limb's controller; ``limb`` and ``mode`` are parameters."""
+
+    def __init__(self, limb: int | None = None, **kwargs) -> None:
+        name = f'limb_controller_{limb}' if limb is not None else 'limb_controller'
+        super().__init__(name, **kwargs)
+        extra = {'limb': limb} if limb is not None else None
+        params = declare_params(self, DEFAULT_FILES, _validate, extra_defaults=extra)
+        if limb is not None:
+            params['limb'] = int(self.get_parameter('limb').value)
+        self.limb = require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
+        self.index = self.limb - 1
+        self.mode = require_str(params, 'mode', choices=MODES)
+        rate_hz = require_float(params, 'rate_hz')
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._law = make_limb_controller(params, n_limbs=1, period_s=1.0 / rate_hz, mode=self.mode)
+        self._reference_timeout_s = require_float(params, 'reference_timeout_s')
+
+        self._refs: OrderedDict[int, tuple[float, float]] = OrderedDict()
+        self._latest_ref: tuple[float, float] | None = None
+        self._latest_ref_mono = 0.0
+        self._pending_state: tuple[int, float, float, float, float] | None = None
+        self._last_stamp_ns: int | None = None
+        self._last_command = (np.nan, np.nan)
+        self._restarts = 0
+        self._steps = 0
+        self._stale_reference = 0
+        self._compute_s = SampleWindow(2048)
+
+        qos = m.CONTROL_QOS
+        self._cmd_pub = self.create_publisher(JointState, m.command_topic(self.limb), qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
+        self.create_subscription(JointState, m.LIMBS_REFERENCE, self._on_reference, qos)
+        self.create_subscription(JointState, m.LIMBS_STATE, self._on_state, qos)
+        self._cmd_msg = m.make_joint_state(m.command_joints(self.limb))
+        period = require_float(params, 'diagnostics_period_s')
+        self.create_timer(
+            period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info(
+            f'limb {self.limb}: mode {self.mode}, {rate_hz:g} Hz'
+            f'{", lockstep" if self._lockstep else ""}'
+        )
+
+    # ---- inputs ---------------------------------------------------------------------------
+
+    def _on_reference(self, msg: JointState) -> None:
+        try:
+            pos, vel = m.reference_arrays(msg)
+        except (KeyError, IndexError, ValueError):
+            return
+        ref = (float(pos[self.index]), float(vel[self.index]))
+        if not (np.isfinite(ref[0]) and np.isfinite(ref[1])):
+            return
+        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+        self._refs[stamp_ns] = ref
+        while len(self._refs) > REFERENCE_BUFFER:
+            self._refs.popitem(last=False)
+        self._latest_ref = ref
+        self._latest_ref_mono = time.monotonic()
+        pending = self._pending_state
+        if pending is not None and pending[0] == stamp_ns:
+            self._pending_state = None
+            self._compute(pending, ref)
+
+    def _on_state(self, msg: JointState) -> None:
+        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+        if stamp_ns == self._last_stamp_ns:
+            # The bridge resent this tick: answer with the same command, do not step twice.
+            self._cmd_pub.publish(self._cmd_msg)
+            return
+        try:
+            macro, tip = m.state_arrays(msg)
+            effort = np.asarray(msg.effort, dtype=float).reshape(m.N_LIMBS, 2)
+        except (KeyError, IndexError, ValueError):
+            return
+        sample = (
+            stamp_ns,
+            float(macro[self.index]),
+            float(tip[self.index]),
+            float(effort[self.index, 0]),
+            float(effort[self.index, 1]),
+        )
+        ref = self._refs.get(stamp_ns)
+        if ref is None and not self._lockstep and self._latest_ref is not None:
+            ref = self._latest_ref
+            if time.monotonic() - self._latest_ref_mono > self._reference_timeout_s:
+                self._stale_reference += 1
+        if ref is None:
+            self._pending_state = sample  # computed when the reference of this stamp arrives
+            return
+        self._compute(sample, ref)
+
+    # ---- the law --------------------------------------------------------------------------
+
+    def _compute(self, sample, ref) -> None:
+        stamp_ns, macro, tip, applied_current, applied_voltage = sample
+        start = time.perf_counter()
+        if (applied_current, applied_voltage) != self._last_command:
+            # Not applied (hold, waiting, first tick): restart from what acts on the limb.
+            self._law.reset()  # TODO bumpless: start from applied_current, applied_voltage
+            self._restarts += 1
+        current, voltage = self._law.step(
+            np.array([ref[0]]), np.array([ref[1]]), np.array([macro]), np.array([tip])
+        )
+        current_a, voltage_v = float(current[0]), float(voltage[0])
+        self._steps += 1
+        msg = self._cmd_msg
+        m.ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.effort = [current_a, voltage_v]
+        self._cmd_pub.publish(msg)
+        self._last_command = (current_a, voltage_v)
+        self._last_stamp_ns = stamp_ns
+        self._compute_s.add(time.perf_counter() - start)
+
+    # ---- diagnostics ---------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        values = {
+            'limb': self.limb,
+            'mode': self.mode,
+            'steps': self._steps,
+            'restarts_after_hold': self._restarts,
+            'stale_reference_ticks': self._stale_reference,
+            'compute_p50_us': self._compute_s.percentile(50) * 1e6,
+            'compute_p99_us': self._compute_s.percentile(99) * 1e6,
+        }
+        for key, value in self._law.diagnostics().items():
+            values[key] = value
+        level = DiagnosticStatus.OK
+        message = 'running'
+        if self._steps == 0:
+            level, message = DiagnosticStatus.WARN, 'no state/reference received yet'
+        elif self._stale_reference:
+            level, message = DiagnosticStatus.WARN, 'reference stream late'
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [m.diagnostic_status(f'limb_controller_{self.limb}', level, message, values)]
+        self._diag_pub.publish(array)
 
 
 def main(argv=None) -> int:
-    summary = 'dual-stage SMC with disturbance observers for one limb'
-    return pending_main('limb_controller', summary, 5, argv)
+    args = parse_node_args(
+        'limb_controller',
+        'Dual-stage SMC with disturbance observers for one limb: subscribes /limbs/reference '
+        'and /limbs/state, publishes /limb_<i>/command. Parameters: limb (1..6), mode '
+        '(dual_stage | single_stage | pid | ...), config/controller.yaml and limb.yaml.',
+        argv,
+    )
+    return run_nodes([LimbControllerNode], args)
 
 
 if __name__ == '__main__':

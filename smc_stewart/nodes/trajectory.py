@@ -1,16 +1,232 @@
-"""The ``trajectory`` ROS executable.
+"""The ``trajectory`` node: pose setpoints in, limb references out, every tick.
 
-It turns pose setpoints into limb references (inverse kinematics).
+Wraps :class:`~smc_stewart.core.motion_planner.MotionPlanner`. ``/platform/pose_setpoint``
+(PoseStamped in frame ``base``; header stamp = start time, 0 or past = now) is accepted or
+refused with the reason logged, published on ``/platform/setpoint_status`` (for
+``send-pose``) and reported on ``/diagnostics``. Each tick publishes
+``/platform/pose_reference`` and ``/limbs/reference`` (elongations from home, m, and their
+rates, m/s, for ``limb_1`` .. ``limb_6``).
+
+Timing: real time on a steady-clock timer at ``rate_hz`` (stamps from the node clock);
+lockstep (``use_sim_time``) on ``/clock``: at tick t_k the reference for t_{k+1} is published,
+so it is waiting at the controllers when the bridge's sample of t_{k+1} arrives.
+
+After a safe hold (``/platform/enabled`` going false after it was true) the plan and the
+schedule are dropped and the reference is re-seeded at the measured pose, on entry and on
+re-enable, so motion never resumes towards a stale reference.
 """
 
+from __future__ import annotations
+
+import json
 import sys
 
-from smc_stewart.nodes._pending import pending_main
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from smc_stewart.core.kinematics import Pose
+from smc_stewart.core.loop_timing import PeriodMonitor
+from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
+from smc_stewart.core.params import require_float
+from smc_stewart.nodes import messages as m
+from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+
+DEFAULT_FILES = ('system', 'platform', 'trajectory')
+NS_PER_S = 1_000_000_000
+
+
+def _validate(params: dict) -> None:
+    MotionPlanner.from_params(params)
+    require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
+    require_float(params, 'diagnostics_period_s', min_value=0.01)
+
+
+class TrajectoryNode(Node):
+    """Plans moves and publishes the references of every tick."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('trajectory', **kwargs)
+        params = declare_params(self, DEFAULT_FILES, _validate)
+        self._planner = MotionPlanner.from_params(params)
+        rate_hz = require_float(params, 'rate_hz')
+        self._period_ns = int(round(NS_PER_S / rate_hz))
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._geometry = self._planner.geometry
+        self._monitor = PeriodMonitor(1.0 / rate_hz)
+        self._last_clock_ns: int | None = None
+        self._measured: Pose | None = None
+        self._enabled_seen = False
+        self._held = False
+        self._last_status = ''
+
+        qos = m.CONTROL_QOS
+        self._pose_ref_pub = self.create_publisher(PoseStamped, m.POSE_REFERENCE, qos)
+        self._limb_ref_pub = self.create_publisher(JointState, m.LIMBS_REFERENCE, qos)
+        self._status_pub = self.create_publisher(
+            DiagnosticStatus, m.SETPOINT_STATUS, m.SETPOINT_QOS
+        )
+        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
+        self.create_subscription(PoseStamped, m.POSE_SETPOINT, self._on_setpoint, m.SETPOINT_QOS)
+        self.create_subscription(PoseStamped, m.POSE_MEASURED, self._on_measured, qos)
+        self.create_subscription(Bool, m.ENABLED, self._on_enabled, m.LATCHED_QOS)
+
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = m.BASE_FRAME
+        self._limb_msg = m.make_joint_state(m.REFERENCE_JOINTS, frame_id=m.BASE_FRAME)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self._lockstep:
+            self.create_subscription(ClockMsg, m.CLOCK, self._on_clock, qos)
+        else:
+            self.create_timer(1.0 / rate_hz, self._on_timer, clock=steady)
+        period = require_float(params, 'diagnostics_period_s')
+        self.create_timer(period, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f'trajectory up: {rate_hz:g} Hz, profile {self._planner.limits.profile}'
+            f'{", lockstep" if self._lockstep else ""}'
+        )
+
+    # ---- ticks ----------------------------------------------------------------------------
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        now_ns = m.stamp_to_ns(msg.clock)
+        if self._last_clock_ns is not None and now_ns <= self._last_clock_ns:
+            if now_ns == self._last_clock_ns:
+                self._pose_ref_pub.publish(self._pose_msg)  # the bridge resent this tick
+                self._limb_ref_pub.publish(self._limb_msg)
+            return
+        if self._last_clock_ns is None:
+            self._publish_reference(now_ns)  # the very first tick needs its own reference
+        self._last_clock_ns = now_ns
+        self._publish_reference(now_ns + self._period_ns)
+
+    def _on_timer(self) -> None:
+        self._publish_reference(self.get_clock().now().nanoseconds)
+
+    def _publish_reference(self, stamp_ns: int) -> None:
+        self._monitor.tick(stamp_ns / NS_PER_S)
+        reference, verdicts = self._planner.step(stamp_ns / NS_PER_S)
+        for setpoint, reason in verdicts:
+            self._report(
+                setpoint.goal.position_m,
+                setpoint.stamp_ns,
+                reason or 'scheduled setpoint started',
+                ok=not reason,
+            )
+        sample = reference.sample
+        m.fill_pose(self._pose_msg, sample.position_m, sample.quaternion_xyzw, stamp_ns)
+        msg = self._limb_msg
+        m.ns_to_stamp(stamp_ns, msg.header.stamp)
+        msg.position = reference.elongations_m.tolist()
+        msg.velocity = reference.elongation_rates_m_s.tolist()
+        self._pose_ref_pub.publish(self._pose_msg)
+        self._limb_ref_pub.publish(msg)
+
+    # ---- setpoints ------------------------------------------------------------------------
+
+    def _on_setpoint(self, msg: PoseStamped) -> None:
+        position, quaternion = m.pose_arrays(msg)
+        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+        start_s = stamp_ns / NS_PER_S if stamp_ns else float('-inf')
+        try:
+            if self._held:
+                raise RejectedSetpoint(
+                    'platform is in the safe hold: re-enable the bridge (/bridge/enable) first'
+                )
+            verdict = self._planner.submit(
+                position, quaternion, msg.header.frame_id, max(start_s, -1.0), stamp_ns
+            )
+        except RejectedSetpoint as exc:
+            self.get_logger().warning(f'setpoint {position.tolist()} rejected: {exc.reason}')
+            self._report(position, stamp_ns, exc.reason, ok=False)
+            return
+        self.get_logger().info(f'setpoint {position.tolist()} accepted: {verdict}')
+        self._report(position, stamp_ns, verdict, ok=True)
+
+    def _report(self, position, stamp_ns: int, text: str, ok: bool) -> None:
+        level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
+        self._last_status = ('accepted: ' if ok else 'rejected: ') + text
+        status = m.diagnostic_status(
+            'trajectory: setpoint',
+            level,
+            text,
+            {
+                'stamp_ns': int(stamp_ns),
+                # Exact (JSON, repr precision) so send-pose can match its own setpoint.
+                'position_m': json.dumps(np.asarray(position, dtype=float).tolist()),
+                'accepted': bool(ok),
+            },
+        )
+        self._status_pub.publish(status)
+        self._publish_diagnostics(extra=status)
+
+    # ---- safety ---------------------------------------------------------------------------
+
+    def _on_measured(self, msg: PoseStamped) -> None:
+        position, quaternion = m.pose_arrays(msg)
+        try:
+            self._measured = Pose.from_quaternion(position, quaternion)
+        except ValueError:
+            self._measured = None
+
+    def _on_enabled(self, msg: Bool) -> None:
+        if msg.data:
+            if self._held:
+                self._reseed('re-enabled')
+            self._held = False
+            self._enabled_seen = True
+        elif self._enabled_seen and not self._held:
+            self._held = True
+            self._reseed('safe hold')
+
+    def _reseed(self, why: str) -> None:
+        if self._measured is None:
+            return
+        self._planner.hold_at(self._measured, self._planner.now_s)
+        self.get_logger().warning(f'{why}: plan dropped, reference held at the measured pose')
+
+    # ---- diagnostics ---------------------------------------------------------------------
+
+    def _publish_diagnostics(self, extra: DiagnosticStatus | None = None) -> None:
+        planner = self._planner
+        level = DiagnosticStatus.WARN if self._held else DiagnosticStatus.OK
+        message = (
+            'safe hold: setpoints refused'
+            if self._held
+            else ('moving' if planner.moving else 'holding pose')
+        )
+        values = {
+            'setpoints_accepted': planner.accepted,
+            'setpoints_rejected': planner.rejected,
+            'last_rejection': planner.last_rejection,
+            'last_status': self._last_status,
+            'queued': planner.queued,
+            'moving': planner.moving,
+            'time_s': planner.now_s,
+            **self._monitor.summary(),
+        }
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [m.diagnostic_status('trajectory', level, message, values)]
+        if extra is not None:
+            array.status.append(extra)
+        self._diag_pub.publish(array)
 
 
 def main(argv=None) -> int:
-    summary = 'turns pose setpoints into limb references (inverse kinematics)'
-    return pending_main('trajectory', summary, 5, argv)
+    args = parse_node_args(
+        'trajectory',
+        'Turns pose setpoints (/platform/pose_setpoint, frame base) into limb references '
+        '(/limbs/reference) by inverse kinematics, every tick. Parameters: '
+        'config/platform.yaml, trajectory.yaml.',
+        argv,
+    )
+    return run_nodes([TrajectoryNode], args)
 
 
 if __name__ == '__main__':

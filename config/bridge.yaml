@@ -1,0 +1,24 @@
+# Bridge node: the hardware (or simulator) side of the loop (ROS 2 parameter file format).
+# Lockstep mode is selected with use_sim_time:=true: the bridge then owns /clock.
+/**:
+  ros__parameters:
+    backend: sim                      # sim | canopen
+    watchdog:
+      # A limb whose newest command is older than this many loop periods puts ALL limbs in
+      # the safe hold (motor current 0, piezo at its last voltage); re-enable via
+      # /bridge/enable (std_srvs/Trigger).
+      stale_limit_periods: 20
+    lockstep:
+      # Wall-clock seconds to wait for the six commands of a tick before republishing the
+      # tick's state (lost-message recovery), and before advancing without them (a missing
+      # limb then ages by one period per timeout, and the watchdog holds all limbs).
+      resend_s: 0.1
+      timeout_s: 0.5
+      # Start ticking at once (true), or only when /bridge/start (std_srvs/Trigger) is
+      # called, e.g. after a recorder has subscribed to every topic.
+      autostart: true
+    diagnostics_period_s: 1.0         # /diagnostics publishing period (s, wall clock)
+    markers_period_s: 0.05            # /platform/markers period (s); 0 disables
+    sim:
+      seed: 0                         # seed of the simulated sensor noise
+      payload_kg: 0.0                 # mass on the plate centre loading the limbs (kg)

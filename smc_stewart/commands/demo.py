@@ -1,0 +1,65 @@
+"""The ``demo`` verb: the thesis platform experiment in lockstep simulation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from smc_stewart.commands.graph import MODES
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        'demo',
+        help='the thesis platform experiment in lockstep simulation, bag and metrics',
+        description='Start the graph in lockstep, run the p_x sigmoids of 0.2 mm, 0.1 mm and '
+        '50 um (config/demo.yaml), record a bag of all topics into DIR, print a results '
+        'table and write DIR/metrics.json and DIR/tracking.png.',
+    )
+    p.add_argument('--out', type=Path, default=Path('demo_out'), metavar='DIR')
+    p.add_argument('--backend', choices=('sim', 'canopen'), default='sim')
+    p.add_argument(
+        '--params', action='append', default=[], metavar='FILE',
+        help='ROS 2 parameter YAML overriding the defaults (repeatable)',
+    )  # fmt: skip
+    p.add_argument('--mode', choices=MODES, help='limb controller mode (default dual_stage)')
+    p.add_argument('--composed', action='store_true', help='all nodes in one process')
+    p.add_argument('--no-plot', action='store_true', help='skip the PNG')
+    p.add_argument('--json', action='store_true', help='print metrics.json on stdout')
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from smc_stewart.core.params import ConfigError
+    from smc_stewart.experiment import results_table, run_demo
+
+    def log(text: str) -> None:
+        print(text, file=sys.stderr)
+
+    try:
+        result = run_demo(
+            args.out,
+            params_files=args.params,
+            backend=args.backend,
+            mode=args.mode,
+            composed=args.composed,
+            ros_args=getattr(args, 'ros_args', []),
+            plot=not args.no_plot,
+            log=log,
+        )
+    except ConfigError as exc:
+        print(f'demo: {exc}', file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f'\ndemo failed: {exc}', file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(results_table(result))
+        print(f'bag: {result["bag"]}\nmetrics: {args.out / "metrics.json"}')
+        if not args.no_plot:
+            print(f'plot: {args.out / "tracking.png"}')
+    return 0

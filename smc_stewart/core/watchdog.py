@@ -1,0 +1,100 @@
+"""The bridge's safety logic: command freshness of all limbs, safe hold, explicit re-enable.
+
+ARCHITECTURE.md section 2 (Safety): when any limb's command is stale beyond a configured
+number of periods, ALL limbs hold (motor current 0, piezo at its last value), so the platform
+cannot twist because one limb stopped. The hold is latched: motion resumes only after an
+explicit re-enable, and only if every limb is fresh again.
+
+States: ``waiting`` (no motion until every limb sent a first command), ``running``,
+``holding`` (latched fault). Ticks are integers counted by the bridge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ['CommandWatchdog', 'WatchdogState']
+
+
+class WatchdogState:
+    """Names of the watchdog states."""
+
+    WAITING = 'waiting'
+    RUNNING = 'running'
+    HOLDING = 'holding'
+
+
+class CommandWatchdog:
+    """Per-limb command freshness, in ticks.
+
+    Parameters
+    ----------
+    n_limbs : int
+        Number of limbs (6).
+    stale_limit_ticks : int
+        A limb whose newest command is more than this many ticks old puts all limbs in hold.
+    """
+
+    def __init__(self, n_limbs: int, stale_limit_ticks: int) -> None:
+        if stale_limit_ticks < 1:
+            raise ValueError(f'stale_limit_ticks must be >= 1, got {stale_limit_ticks}')
+        self.n_limbs = n_limbs
+        self.stale_limit_ticks = stale_limit_ticks
+        self.last_command_tick = np.full(n_limbs, -1, dtype=np.int64)
+        self.state = WatchdogState.WAITING
+        self.reason = 'waiting for a first command from every limb'
+        self.hold_count = 0
+
+    def command_received(self, limb_index: int, tick: int) -> None:
+        """Limb ``limb_index`` (0-based) delivered the command computed for ``tick``."""
+        if tick > self.last_command_tick[limb_index]:
+            self.last_command_tick[limb_index] = tick
+
+    def age_ticks(self, tick: int) -> np.ndarray:
+        """Age of each limb's newest command at ``tick`` (a limb never heard from: ``tick+1``)."""
+        return np.where(self.last_command_tick < 0, tick + 1, tick - self.last_command_tick)
+
+    def stale_limbs(self, tick: int) -> list[int]:
+        """1-based numbers of the limbs whose command is stale at ``tick``."""
+        return [int(i) + 1 for i in np.flatnonzero(self.age_ticks(tick) > self.stale_limit_ticks)]
+
+    def update(self, tick: int) -> str:
+        """Advance the state machine at ``tick`` and return the state."""
+        if self.state == WatchdogState.WAITING:
+            if np.all(self.last_command_tick >= 0) and not self.stale_limbs(tick):
+                self.state = WatchdogState.RUNNING
+                self.reason = ''
+        elif self.state == WatchdogState.RUNNING:
+            stale = self.stale_limbs(tick)
+            if stale:
+                ages = self.age_ticks(tick)
+                detail = ', '.join(f'limb {i} ({int(ages[i - 1])} periods)' for i in stale)
+                self.state = WatchdogState.HOLDING
+                self.reason = (
+                    f'command stale beyond {self.stale_limit_ticks} periods: {detail}; '
+                    'all limbs holding, re-enable required'
+                )
+                self.hold_count += 1
+        return self.state
+
+    def fault(self, reason: str) -> None:
+        """Enter the latched hold for a reason found elsewhere (drive fault, bus error)."""
+        if self.state != WatchdogState.HOLDING:
+            self.hold_count += 1
+        self.state = WatchdogState.HOLDING
+        self.reason = reason
+
+    def enable(self, tick: int) -> tuple[bool, str]:
+        """Explicit re-enable: granted only if every limb's command is fresh at ``tick``."""
+        if self.state == WatchdogState.RUNNING:
+            return True, 'already running'
+        stale = self.stale_limbs(tick)
+        if stale:
+            return False, f'cannot enable: no fresh command from limb(s) {stale}'
+        self.state = WatchdogState.RUNNING
+        self.reason = ''
+        return True, 'enabled'
+
+    @property
+    def motion_allowed(self) -> bool:
+        return self.state == WatchdogState.RUNNING

@@ -1,0 +1,373 @@
+"""The demo experiment: the thesis's platform p_x sigmoids through the real graph, in lockstep.
+
+Starts a recorder and the node graph (bridge in lockstep owning ``/clock``, trajectory, six
+limb controllers) as processes, schedules the setpoints at exact simulated times, starts the
+clock once the recorder has subscribed to every topic, waits for the end of the scenario,
+stops everything (recorder, then bridge first), and computes the figures from the bag.
+Because time is simulated and every tick waits for all six commands, two runs record the
+same data whatever the machine load.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from smc_stewart.core.params import (
+    ConfigError,
+    load_params,
+    require_array,
+    require_float,
+)
+
+NS_PER_S = 1_000_000_000
+RECORDED_TOPICS = (
+    '/clock',
+    '/limbs/reference',
+    '/limbs/state',
+    '/platform/pose',
+    '/platform/pose_reference',
+    '/platform/pose_setpoint',
+    '/platform/setpoint_status',
+    '/sim/platform/pose',
+    '/platform/enabled',
+    '/diagnostics',
+    *(f'/limb_{i}/command' for i in range(1, 7)),
+)
+
+
+@dataclass(frozen=True)
+class DemoScenario:
+    """p_x goals (m from home) reached by successive sigmoid moves (``config/demo.yaml``)."""
+
+    px_targets_m: tuple[float, ...]
+    move_duration_s: float
+    dwell_s: float
+    lead_in_s: float
+    settle_s: float
+    startup_timeout_s: float
+    run_timeout_s: float
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> DemoScenario:
+        targets = require_array(params, 'demo.px_targets_m')
+        if targets.ndim != 1 or targets.size == 0:
+            raise ConfigError("parameter 'demo.px_targets_m' must be a non-empty list (m)")
+        return cls(
+            px_targets_m=tuple(float(x) for x in targets),
+            move_duration_s=require_float(params, 'demo.move_duration_s', min_value=0.001),
+            dwell_s=require_float(params, 'demo.dwell_s', min_value=0.0),
+            lead_in_s=require_float(params, 'demo.lead_in_s', min_value=0.0),
+            settle_s=require_float(params, 'demo.settle_s', min_value=0.0),
+            startup_timeout_s=require_float(params, 'demo.startup_timeout_s', min_value=1.0),
+            run_timeout_s=require_float(params, 'demo.run_timeout_s', min_value=1.0),
+        )
+
+    def moves(self) -> list[tuple[float, float, str]]:
+        """``(start_s, px_m, label)`` of every move, on the simulated clock."""
+        out, previous = [], 0.0
+        for k, px in enumerate(self.px_targets_m):
+            start = self.lead_in_s + k * (self.move_duration_s + self.dwell_s)
+            out.append((start, px, f'{_fmt_m(previous)} -> {_fmt_m(px)}'))
+            previous = px
+        return out
+
+    @property
+    def end_s(self) -> float:
+        last_start = self.moves()[-1][0]
+        return last_start + self.move_duration_s + self.settle_s
+
+    def segments(self) -> list[tuple[str, float, float]]:
+        moves = self.moves()
+        ends = [m[0] for m in moves[1:]] + [self.end_s]
+        return [(label, start, end) for (start, _, label), end in zip(moves, ends, strict=True)]
+
+
+def _fmt_m(value_m: float) -> str:
+    if value_m == 0:
+        return '0'
+    if abs(value_m) >= 1e-4:
+        return f'{value_m * 1e3:g} mm'
+    return f'{value_m * 1e6:g} um'
+
+
+def write_overrides(path: Path, scenario: DemoScenario) -> None:
+    """The demo's parameter file: move duration, clock held until start, deterministic bag."""
+    doc = {
+        '/**': {
+            'ros__parameters': {
+                'trajectory': {'min_duration_s': scenario.move_duration_s},
+                'lockstep': {'autostart': False},
+                'bag': {'deterministic': True},
+            }
+        }
+    }
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+class _Driver:
+    """The demo's own node: schedules setpoints, starts the clock, follows progress."""
+
+    def __init__(self, ros_args: Sequence[str]) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.parameter import Parameter
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        from std_srvs.srv import Trigger
+
+        from smc_stewart.nodes import messages as m
+
+        self.rclpy, self.m = rclpy, m
+        rclpy.init(args=['smc_stewart_demo', *ros_args],
+                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
+        self.node = rclpy.create_node(
+            'smc_stewart_demo',
+            parameter_overrides=[Parameter('use_sim_time', Parameter.Type.BOOL, True)],
+        )
+        self.clock_ns = -1
+        self.verdicts: list[DiagnosticStatus] = []
+        self.node.create_subscription(ClockMsg, m.CLOCK, self._on_clock, m.CONTROL_QOS)
+        self.node.create_subscription(
+            DiagnosticStatus, m.SETPOINT_STATUS, self.verdicts.append, m.SETPOINT_QOS
+        )
+        self.setpoints = self.node.create_publisher(PoseStamped, m.POSE_SETPOINT, m.SETPOINT_QOS)
+        self.start_client = self.node.create_client(Trigger, m.START_SERVICE)
+        self._pose_type = PoseStamped
+        self._trigger = Trigger
+
+    def _on_clock(self, msg) -> None:
+        self.clock_ns = self.m.stamp_to_ns(msg.clock)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.rclpy.spin_once(self.node, timeout_sec=0.02)
+        return predicate()
+
+    def recorder_ready(self, topics: Sequence[str]) -> bool:
+        for topic in topics:
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(info.node_name == 'recorder' for info in infos):
+                return False
+        return True
+
+    def graph_ready(self) -> bool:
+        return (
+            self.start_client.service_is_ready()
+            and self.setpoints.get_subscription_count() >= 1
+            and self.node.count_subscribers(self.m.LIMBS_STATE) >= 7  # 6 controllers + recorder
+            and self.node.count_subscribers(self.m.LIMBS_REFERENCE) >= 7
+            and self.node.count_subscribers(self.m.CLOCK) >= 2  # trajectory + recorder
+        )
+
+    def schedule(self, start_s: float, position_m: np.ndarray) -> None:
+        msg = self._pose_type()
+        self.m.fill_pose(msg, position_m, (0.0, 0.0, 0.0, 1.0), int(round(start_s * NS_PER_S)))
+        msg.header.frame_id = self.m.BASE_FRAME
+        self.setpoints.publish(msg)
+
+    def start_clock(self, timeout_s: float) -> str:
+        future = self.start_client.call_async(self._trigger.Request())
+        self.spin_until(future.done, timeout_s)
+        if not future.done():
+            return 'the bridge did not answer /bridge/start'
+        result = future.result()
+        return '' if result.success else result.message
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+class _Progress:
+    """A progress bar on a terminal; a line per tenth of the run otherwise (logs, CI)."""
+
+    def __init__(self, total_s: float, stream=sys.stderr) -> None:
+        self.total_s, self.stream = total_s, stream
+        self.tty = stream.isatty()
+        self._tenth = -1
+
+    def show(self, sim_s: float) -> None:
+        frac = min(max(sim_s / self.total_s, 0.0), 1.0)
+        text = f'[{"#" * int(30 * frac):<30}] {sim_s:6.2f} / {self.total_s:.2f} s simulated'
+        if self.tty:
+            self.stream.write('\r  ' + text)
+        elif int(frac * 10) > self._tenth:
+            self._tenth = int(frac * 10)
+            self.stream.write('  ' + text + '\n')
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write('\n')
+
+
+def run_demo(
+    out_dir: Path,
+    params_files: Sequence[str] = (),
+    backend: str = 'sim',
+    mode: str | None = None,
+    composed: bool = False,
+    ros_args: Sequence[str] = (),
+    plot: bool = True,
+    log=print,
+) -> dict:
+    """Run the scenario, write ``bag/``, ``metrics.json`` and ``tracking.png`` into ``out_dir``."""
+    from smc_stewart.bag.tracking_metrics import load_run, plot_run, tracking_metrics
+    from smc_stewart.core.geometry import PlatformGeometry
+    from smc_stewart.launcher import GraphProcesses, ProcessSpec, graph_specs
+
+    params = load_params(['system', 'platform', 'demo'], params_files)
+    scenario = DemoScenario.from_params(params)
+    geometry = PlatformGeometry.from_params(params)
+    rate_hz = require_float(params, 'rate_hz', min_value=1.0)
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag_dir = out_dir / 'bag'
+    if bag_dir.exists():
+        log(f'replacing the previous demo bag in {bag_dir}')
+        shutil.rmtree(bag_dir)
+    overrides = out_dir / 'demo_params.yaml'
+    write_overrides(overrides, scenario)
+    files = [*map(str, params_files), str(overrides)]
+    logs = out_dir / 'logs'
+
+    recorder = ProcessSpec(
+        'recorder',
+        'smc_stewart.nodes.recorder',
+        [
+            *[a for f in files for a in ('--params-file', str(Path(f).resolve()))],
+            '-p', f'output_dir:={bag_dir}',
+            '-p', 'use_sim_time:=true',
+            '-p', f'topics:={json.dumps(list(RECORDED_TOPICS))}',
+        ],
+    )  # fmt: skip
+    specs = graph_specs(files, lockstep=True, backend=backend, mode=mode, composed=composed)
+    recorder_proc = GraphProcesses([recorder], log_dir=logs)
+    graph = GraphProcesses(specs, log_dir=logs)
+    driver = None
+    wall_start = time.monotonic()
+    try:
+        recorder_proc.start()
+        graph.start()
+        driver = _Driver(ros_args)
+        log(
+            f'graph: {len(specs)} process(es) + recorder, lockstep at {rate_hz:g} Hz; '
+            f'scenario {scenario.end_s:.2f} s simulated'
+        )
+        topics_needed = [t for t in RECORDED_TOPICS if t not in ('/diagnostics',)]
+        if not driver.spin_until(
+            lambda: driver.graph_ready() and driver.recorder_ready(topics_needed),
+            scenario.startup_timeout_s,
+        ):
+            dead = {**graph.exited(), **recorder_proc.exited()}
+            raise RuntimeError(
+                f'graph not ready within {scenario.startup_timeout_s:g} s'
+                + (f'; exited: {dead} (logs in {logs})' if dead else f' (logs in {logs})')
+            )
+        home = geometry.home_position_m
+        moves = scenario.moves()
+        for start_s, px, _label in moves:
+            driver.schedule(start_s, home + np.array([px, 0.0, 0.0]))
+        if not driver.spin_until(lambda: len(driver.verdicts) >= len(moves), 10.0):
+            raise RuntimeError('the trajectory node did not confirm the scheduled setpoints')
+        refused = [v.message for v in driver.verdicts if v.level != b'\x00']
+        if refused:
+            raise RuntimeError(f'setpoints refused: {refused}')
+        problem = driver.start_clock(10.0)
+        if problem:
+            raise RuntimeError(problem)
+        end_ns = int(round(scenario.end_s * NS_PER_S))
+        run_start = time.monotonic()
+        last_print = 0.0
+        progress = _Progress(scenario.end_s)
+
+        def done() -> bool:
+            nonlocal last_print
+            now = time.monotonic()
+            if now - last_print > 0.5:
+                last_print = now
+                progress.show(max(driver.clock_ns, 0) / NS_PER_S)
+            exited = graph.exited()
+            if exited:
+                raise RuntimeError(f'graph process(es) exited during the run: {exited}')
+            return driver.clock_ns >= end_ns
+
+        finished = driver.spin_until(done, scenario.run_timeout_s)
+        progress.show(max(driver.clock_ns, 0) / NS_PER_S)
+        progress.close()
+        if not finished:
+            raise RuntimeError(f'scenario not finished within {scenario.run_timeout_s:g} s wall')
+        run_wall_s = time.monotonic() - run_start
+    finally:
+        if driver is not None:
+            driver.close()
+        recorder_proc.stop()
+        graph.stop()
+    series = load_run(bag_dir)
+    metrics = tracking_metrics(series, scenario.segments())
+    result = {
+        **metrics.to_json(),
+        'ticks': int(round(scenario.end_s * rate_hz)),
+        'rate_hz': rate_hz,
+        'simulated_s': scenario.end_s,
+        'wall_time_s': time.monotonic() - wall_start,
+        'run_wall_time_s': run_wall_s,
+        'simulated_s_per_wall_s': scenario.end_s / run_wall_s,
+        'backend': backend,
+        'mode': mode or 'dual_stage',
+        'composed': composed,
+        'bag': str(bag_dir),
+    }
+    (out_dir / 'metrics.json').write_text(json.dumps(result, indent=2) + '\n')
+    if plot:
+        plot_run(series, out_dir / 'tracking.png')
+    return result
+
+
+def results_table(result: dict) -> str:
+    """The printed results table of the demo."""
+    lines = [
+        f'{"segment":<22}{"platform RMS":>16}{"platform max":>16}{"p_x RMS":>14}',
+    ]
+    for row in result['segments']:
+        lines.append(
+            f'{row["segment"]:<22}{_nm(row["platform_rms_error_m"]):>16}'
+            f'{_nm(row["platform_max_error_m"]):>16}{_nm(row["platform_px_rms_error_m"]):>14}'
+        )
+    lines.append(
+        f'{"whole run":<22}{_nm(result["platform_rms_error_m"]):>16}'
+        f'{_nm(result["platform_max_error_m"]):>16}{_nm(result["platform_px_rms_error_m"]):>14}'
+    )
+    limbs = ', '.join(_nm(v) for v in result['limb_rms_error_m'])
+    lines.append(f'limb RMS tracking errors (tip sensor): {limbs}')
+    lines.append(
+        f'start-up (piezo re-centring before the first move): max '
+        f'{_nm(result["startup_max_error_m"])}'
+    )
+    lines.append(
+        f'{result["ticks"]} ticks at {result["rate_hz"]:g} Hz, {result["simulated_s"]:.2f} s '
+        f'simulated in {result["run_wall_time_s"]:.1f} s wall '
+        f'({result["simulated_s_per_wall_s"]:.2f}x real time); platform error from '
+        f'{result["platform_error_source"]}'
+    )
+    return '\n'.join(lines)
+
+
+def _nm(value_m: float) -> str:
+    if abs(value_m) >= 1e-6:
+        return f'{value_m * 1e6:.3f} um'
+    return f'{value_m * 1e9:.2f} nm'

@@ -1,0 +1,153 @@
+"""Start and stop the node graph as processes (what ``ros2 launch`` does on a full install).
+
+The graph: ``bridge``, ``trajectory`` and six ``limb_controller`` nodes, each in its own
+process (default), or all on one executor in one process (``composed``). Stopping signals
+the bridge first, so the drives are in the safe hold before any controller goes away, then
+the others; every process is stopped by PID (SIGINT, SIGTERM, SIGKILL after grace periods).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LOG = logging.getLogger(__name__)
+N_LIMBS = 6
+STOP_GRACE_S = 5.0  # seconds between SIGINT and SIGTERM
+KILL_GRACE_S = 3.0  # seconds between SIGTERM and SIGKILL
+
+
+@dataclass
+class ProcessSpec:
+    """One process of the graph: a name, a module with ``main()``, its ROS arguments."""
+
+    name: str
+    module: str
+    ros_args: list[str] = field(default_factory=list)
+    app_args: list[str] = field(default_factory=list)
+
+    def command(self) -> list[str]:
+        cmd = [sys.executable, '-m', self.module, *self.app_args]
+        if self.ros_args:
+            cmd += ['--ros-args', *self.ros_args]
+        return cmd
+
+
+def graph_specs(
+    params_files: Sequence[str | os.PathLike] = (),
+    lockstep: bool = False,
+    backend: str | None = None,
+    mode: str | None = None,
+    composed: bool = False,
+    log_level: str | None = None,
+    bridge_params: Sequence[str] = (),
+) -> list[ProcessSpec]:
+    """The processes of the whole graph, bridge first."""
+    common: list[str] = []
+    for path in params_files:
+        common += ['--params-file', str(Path(path).resolve())]
+    if lockstep:
+        common += ['-p', 'use_sim_time:=true']
+    if log_level:
+        common += ['--log-level', log_level]
+    bridge = list(common)
+    if backend:
+        bridge += ['-p', f'backend:={backend}']
+    for assignment in bridge_params:
+        bridge += ['-p', assignment]
+    controller = list(common)
+    if mode:
+        controller += ['-p', f'mode:={mode}']
+    if composed:
+        args = list(common)
+        if backend:
+            args += ['-p', f'backend:={backend}']
+        for assignment in bridge_params:
+            args += ['-p', assignment]
+        if mode:
+            args += ['-p', f'mode:={mode}']
+        return [ProcessSpec('graph', 'smc_stewart.nodes.composed', args)]
+    specs = [
+        ProcessSpec('bridge', 'smc_stewart.nodes.bridge', bridge),
+        ProcessSpec('trajectory', 'smc_stewart.nodes.trajectory', list(common)),
+    ]
+    for limb in range(1, N_LIMBS + 1):
+        specs.append(
+            ProcessSpec(
+                f'limb_controller_{limb}',
+                'smc_stewart.nodes.limb_controller',
+                [*controller, '-r', f'__node:=limb_controller_{limb}', '-p', f'limb:={limb}'],
+            )
+        )
+    return specs
+
+
+class GraphProcesses:
+    """The running graph: start, watch, stop (bridge first)."""
+
+    def __init__(self, specs: Sequence[ProcessSpec], log_dir: Path | None = None) -> None:
+        self.specs = list(specs)
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: list = []
+
+    def start(self) -> None:
+        for spec in self.specs:
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                out = open(self.log_dir / f'{spec.name}.log', 'wb')  # noqa: SIM115 (closed in stop)
+                self._logs.append(out)
+                stdout, stderr = out, subprocess.STDOUT
+            else:
+                stdout, stderr = None, None
+            self.procs[spec.name] = subprocess.Popen(
+                spec.command(),
+                stdout=stdout,
+                stderr=stderr,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,  # Ctrl-C reaches us only; we stop them in order
+            )
+            LOG.info('started %s (pid %d)', spec.name, self.procs[spec.name].pid)
+
+    def exited(self) -> dict[str, int]:
+        """Processes that have ended, with their exit codes."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def pids(self) -> dict[str, int]:
+        return {name: proc.pid for name, proc in self.procs.items()}
+
+    def stop(self) -> dict[str, int]:
+        """Bridge (or the composed graph) first, then the rest; returns the exit codes."""
+        order = sorted(self.procs, key=lambda n: 0 if n in ('bridge', 'graph') else 1)
+        first, rest = order[:1], order[1:]
+        for group in (first, rest):
+            procs = [self.procs[n] for n in group]
+            for sig, grace in (
+                (signal.SIGINT, STOP_GRACE_S),
+                (signal.SIGTERM, KILL_GRACE_S),
+                (signal.SIGKILL, KILL_GRACE_S),
+            ):
+                alive = [p for p in procs if p.poll() is None]
+                if not alive:
+                    break
+                for p in alive:
+                    p.send_signal(sig)
+                deadline = time.monotonic() + grace
+                for p in alive:
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        p.wait(max(0.0, deadline - time.monotonic()))
+        for proc in self.procs.values():
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)  # sweep anything the child left behind
+            proc.wait()
+        for log in self._logs:
+            log.close()
+        return {n: p.returncode for n, p in self.procs.items()}

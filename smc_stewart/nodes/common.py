@@ -1,0 +1,120 @@
+"""What every node shares: parameters from the config defaults, the main() shape, diagnostics.
+
+Parameters: each node declares every key of its default files (``config/*.yaml``) with that
+value as the default, so ``--ros-args --params-file F`` / ``-p key:=value`` override exactly
+the keys the defaults name, ``ros2 param list`` shows them all, and the same core
+``from_params`` validation runs whether the values came from a file, the command line or the
+defaults. Types are dynamic so ``rate_hz:=500`` (an integer) is accepted where the default is
+a double; core validators do the type checks and name key and value.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from smc_stewart.core.params import ConfigError, load_params
+
+# Parameters that may change while the node runs; everything else is fixed at start because
+# it sizes or parametrises core objects (a live change would be silently ignored otherwise).
+RUNTIME_PARAMETERS: frozenset[str] = frozenset()
+
+
+def declare_params(
+    node: Node,
+    default_files: Iterable[str],
+    validate: Callable[[dict], object],
+    extra_defaults: dict | None = None,
+) -> dict:
+    """Declare every default parameter on ``node``, read back the effective values, validate.
+
+    ``validate(params)`` is the core ``from_params`` (or a function calling it); its
+    :class:`ConfigError` propagates so the node refuses to start with a clear reason. Later
+    ``ros2 param set`` calls are refused: these parameters are read once at start.
+    """
+    defaults = load_params(default_files, node_name=node.get_name())
+    defaults.update(extra_defaults or {})
+    for name, value in defaults.items():
+        if node.has_parameter(name):
+            continue
+        descriptor = ParameterDescriptor(dynamic_typing=True, read_only=False)
+        node.declare_parameter(name, value, descriptor)
+    params = {name: node.get_parameter(name).value for name in defaults}
+    validate(params)
+
+    def refuse_live_change(changes) -> SetParametersResult:
+        for change in changes:
+            if change.name in RUNTIME_PARAMETERS:
+                continue
+            return SetParametersResult(
+                successful=False,
+                reason=f"parameter '{change.name}' is read at start only; restart the node",
+            )
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(refuse_live_change)
+    return params
+
+
+def run_nodes(
+    factories: Sequence[Callable[[], Node]],
+    argv: Sequence[str] | None = None,
+    on_shutdown: Callable[[list[Node]], None] | None = None,
+) -> int:
+    """The ros2/demos main() shape for one or several nodes on one executor.
+
+    Ctrl-C (SIGINT) and SIGTERM both end the spin; ``on_shutdown`` runs before the nodes
+    are destroyed (the bridge uses it to put the drives in a safe hold first). A
+    :class:`ConfigError` at start is printed as one line and gives exit code 2.
+    """
+    rclpy.init(args=list(sys.argv if argv is None else argv))  # argv[0] is the program
+    nodes: list[Node] = []
+    executor = SingleThreadedExecutor()
+    code = 0
+    try:
+        for factory in factories:
+            node = factory()
+            nodes.append(node)
+            executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if on_shutdown is not None:
+            on_shutdown(nodes)
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return code
+
+
+def parse_node_args(
+    prog: str, description: str, argv: Sequence[str] | None, add_arguments=None
+) -> list[str]:
+    """Handle ``--help`` (and any app options) of a ROS executable; return rclpy's argv.
+
+    ``argv`` excludes the program name (None: ``sys.argv[1:]``). ``add_arguments(parser)``
+    may add options; the parsed namespace is then returned as the second item.
+    """
+    import argparse
+
+    from smc_stewart.cli import split_ros_args
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    app, _ros = split_ros_args(argv)
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    if add_arguments is not None:
+        add_arguments(parser)
+    namespace = parser.parse_args(app)
+    full = [prog, *argv]
+    return (full, namespace) if add_arguments is not None else full

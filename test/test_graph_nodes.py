@@ -1,0 +1,207 @@
+"""The node graph over real DDS: setpoint refusal, safe hold on a dead limb, clean shutdown.
+
+Every process is started through the ``ros_processes`` fixture (isolated ROS domain) and
+stopped by PID. The graph runs in lockstep, so nothing here depends on the machine's speed.
+"""
+
+import json
+import os
+import re
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_harness import wait_for
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+PROBE = str(Path(__file__).parent / 'ros_scripts' / 'probe.py')
+HOME_M = np.array([0.0, 0.0, 0.300])
+STALE_LIMIT = 5  # periods, set below for the test graph
+
+
+def _params(tmp_path) -> Path:
+    path = tmp_path / 'test_graph.yaml'
+    path.write_text(
+        '/**:\n  ros__parameters:\n'
+        '    watchdog:\n'
+        f'      stale_limit_periods: {STALE_LIMIT}\n'
+        '    lockstep:\n      resend_s: 0.05\n      timeout_s: 0.1\n'
+        '    diagnostics_period_s: 0.2\n'
+    )
+    return path
+
+
+def _launch(ros_processes, tmp_path, *extra):
+    return ros_processes.python(
+        '-m', 'smc_stewart.cli', 'launch', '--lockstep', '--params', str(_params(tmp_path)),
+        '--log-dir', str(tmp_path / 'logs'), *extra, name='launch',
+    )  # fmt: skip
+
+
+def _pids(launch) -> dict[str, int]:
+    return {m[0]: int(m[1]) for m in re.findall(r'started (\S+) \(pid (\d+)\)', launch.stderr())}
+
+
+def _probe(ros_processes, *args, timeout=60):
+    proc = ros_processes.python(PROBE, *args, name=f'probe_{args[0]}')
+    assert proc.wait(timeout) is not None, proc.describe()
+    return json.loads(proc.stdout().strip().splitlines()[-1])
+
+
+def _send(ros_processes, *args, timeout=60):
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'send-pose', *args, '--timeout', '30', name='send_pose'
+    )
+    rc = proc.wait(timeout)
+    return rc, proc.stdout() + proc.stderr()
+
+
+@pytest.fixture
+def graph(ros_processes, tmp_path):
+    launch = _launch(ros_processes, tmp_path)
+    ready = _probe(ros_processes, 'running', '90', timeout=120)
+    assert ready['ok'], launch.describe()
+    return launch
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie is dead for our purposes (it holds no resources but its table entry).
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().split(')')[-1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def test_bad_setpoints_are_refused_and_the_platform_stays(graph, ros_processes):
+    cases = [
+        (['nan', '0', '0.3', '0', '0', '0'], 'not finite'),
+        (['0', '0', '0.3', '--quat', '0', '0', '0', '2'], 'norm'),
+        (['0', '0', '0.3', '0', '0', '0', '--frame', 'world'], "frame_id is 'world'"),
+        (['0', '0', '0.3', '0', '0', '0', '--frame', ''], 'frame_id is empty'),
+        (['0.05', '0', '0.3', '0', '0', '0'], 'unreachable'),
+        (['0', '0', '0.3', '0.5', '0', '0'], 'unreachable'),
+    ]
+    for args, reason in cases:
+        rc, text = _send(ros_processes, *args)
+        assert rc == 1, (args, text)
+        assert 'rejected' in text and reason in text, (args, text)
+    # The unreachable verdict names the limb and the limit.
+    rc, text = _send(ros_processes, '0.05', '0', '0.3', '0', '0', '0')
+    assert re.search(r'limb \d', text), text
+    reference = _probe(ros_processes, 'pose', '/platform/pose_reference')
+    measured = _probe(ros_processes, 'pose', '/platform/pose')
+    np.testing.assert_allclose(reference['position_m'], HOME_M, atol=1e-12)
+    np.testing.assert_allclose(measured['position_m'], HOME_M, atol=5e-7)
+
+
+def test_valid_setpoint_is_accepted_and_tracked(graph, ros_processes):
+    rc, text = _send(ros_processes, '1e-5', '0', '0.3', '0', '0', '0')
+    assert rc == 0, text
+    assert 'accepted' in text
+
+    def arrived():
+        pose = _probe(ros_processes, 'pose', '/platform/pose')
+        return abs(pose['position_m'][0] - 1e-5) < 2e-7
+
+    assert wait_for(arrived, 120.0, interval_s=0.5), graph.describe()
+
+
+def test_killing_one_controller_holds_every_limb(graph, ros_processes):
+    pids = _pids(graph)
+    victim = pids['limb_controller_3']
+    os.kill(victim, signal.SIGKILL)
+    hold = _probe(ros_processes, 'wait-hold', '60', timeout=90)
+    assert hold['ok'], hold
+    bridge = hold['bridge']
+    assert bridge['_level'] == 2  # ERROR
+    assert 'limb 3' in bridge['_message']
+    # Held within the configured periods: limb 3's command is just past the limit, the others
+    # are fresh.
+    held_after = re.search(r'limb 3 \((\d+) periods\)', bridge['_message'])
+    assert held_after and int(held_after.group(1)) == STALE_LIMIT + 1, bridge['_message']
+    ages = json.loads(bridge['command_age_periods'])
+    assert max(ages[:2] + ages[3:]) <= 1, ages
+    # Every limb holds, not only the dead one: motor currents all zero.
+    effort = np.array(hold['effort']).reshape(6, 2)
+    assert np.all(effort[:, 0] == 0.0)
+    # Re-enable is refused while limb 3 is silent, and says why.
+    answer = _probe(ros_processes, 'enable')
+    assert answer['ok'] and answer['success'] is False
+    assert '[3]' in answer['message']
+
+
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
+def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, composed):
+    launch = _launch(ros_processes, tmp_path, *(['--composed'] if composed else []))
+    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], launch.describe()
+    pids = _pids(launch)
+    assert len(pids) == (1 if composed else 8), launch.stderr()
+    launch.send(signal.SIGTERM)
+    assert launch.wait(60) == 0, launch.describe()
+    assert 'bridge first' in launch.stderr()
+    assert wait_for(lambda: not any(_alive(p) for p in pids.values()), 10.0), pids
+    log = (tmp_path / 'logs' / ('graph.log' if composed else 'bridge.log')).read_text()
+    assert 'all limbs held' in log
+
+
+def test_demo_refuses_a_bad_parameter_file(ros_processes, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    demo:\n      move_duration_s: -1.0\n')
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'demo', '--out', str(tmp_path / 'out'), '--params', str(bad),
+        name='demo',
+    )  # fmt: skip
+    assert proc.wait(60) == 2, proc.describe()
+    assert "'demo.move_duration_s' = -1.0" in proc.stderr()
+
+
+def _short_scenario(tmp_path) -> Path:
+    path = tmp_path / 'short.yaml'
+    path.write_text(
+        '/**:\n  ros__parameters:\n    demo:\n'
+        '      px_targets_m: [5.0e-5]\n      move_duration_s: 0.15\n'
+        '      dwell_s: 0.0\n      lead_in_s: 0.05\n      settle_s: 0.05\n'
+    )
+    return path
+
+
+def _bag_contents(bag: Path) -> dict[str, list]:
+    from smc_stewart.bag.reader import BagReader
+
+    out: dict[str, list] = {}
+    for msg in BagReader(bag).messages():
+        if msg.topic == '/diagnostics':
+            continue  # wall-clock loop statistics, different on every run by design
+        out.setdefault(msg.topic, []).append(msg.data)
+    return out
+
+
+def test_lockstep_demo_is_reproducible(ros_processes, tmp_path):
+    scenario = _short_scenario(tmp_path)
+    results = []
+    for run in ('a', 'b'):
+        proc = ros_processes.python(
+            '-m', 'smc_stewart.cli', 'demo', '--out', str(tmp_path / run), '--params',
+            str(scenario), '--json', name=f'demo_{run}',
+        )  # fmt: skip
+        assert proc.wait(600) == 0, proc.describe()
+        results.append(json.loads(proc.stdout()))
+    a, b = (_bag_contents(tmp_path / run / 'bag') for run in ('a', 'b'))
+    assert set(a) == set(b)
+    for topic in ('/limbs/state', '/limbs/reference', '/platform/pose', '/sim/platform/pose',
+                  '/platform/pose_reference', '/limb_1/command', '/limb_6/command'):  # fmt: skip
+        assert len(a[topic]) >= 250, topic
+        assert a[topic] == b[topic], f'{topic} differs between two lockstep runs'
+    assert results[0]['platform_rms_error_m'] == results[1]['platform_rms_error_m']
+    assert results[0]['limb_rms_error_m'] == results[1]['limb_rms_error_m']
+    # And the run is a real closed loop: a 50 um move tracked to well under a micrometre.
+    assert results[0]['platform_max_error_m'] < 1e-6
+    assert (tmp_path / 'a' / 'metrics.json').is_file()
+    assert (tmp_path / 'a' / 'tracking.png').stat().st_size > 10_000
