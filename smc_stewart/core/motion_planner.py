@@ -201,7 +201,7 @@ class MotionPlanner:
         self._traj_start_s = t_s
 
     def hold_at(self, pose: Pose, t_s: float) -> None:
-        """Drop the move and the schedule and hold ``pose`` (after a safe hold: the measured pose)."""
+        """Drop the move and the schedule; hold ``pose`` (the measured pose after a safe hold)."""
         self._traj = None
         self._queue.clear()
         self._hold = pose
