@@ -1,0 +1,87 @@
+"""The bridge's safety logic: all limbs hold when one is stale; re-enable is explicit."""
+
+import numpy as np
+import pytest
+
+from smc_stewart.core.loop_timing import PeriodMonitor, SampleWindow
+from smc_stewart.core.watchdog import CommandWatchdog, WatchdogState
+
+
+def _feed(wd, tick, limbs=range(6)):
+    for i in limbs:
+        wd.command_received(i, tick)
+
+
+def test_waits_for_every_limb_before_running():
+    wd = CommandWatchdog(6, stale_limit_ticks=3)
+    _feed(wd, 0, limbs=range(5))
+    assert wd.update(0) == WatchdogState.WAITING
+    assert not wd.motion_allowed
+    _feed(wd, 1)
+    assert wd.update(1) == WatchdogState.RUNNING
+
+
+def test_one_stale_limb_holds_all_after_the_limit_and_names_it():
+    wd = CommandWatchdog(6, stale_limit_ticks=3)
+    for k in range(10):
+        _feed(wd, k)
+        wd.update(k)
+    for k in range(10, 14):
+        _feed(wd, k, limbs=[0, 1, 3, 4, 5])  # limb 3 (index 2) went silent after tick 9
+        state = wd.update(k)
+        if k < 13:
+            assert state == WatchdogState.RUNNING, k  # ages 1..3: within the limit
+    assert state == WatchdogState.HOLDING
+    assert 'limb 3 (4 periods)' in wd.reason
+    assert wd.hold_count == 1
+
+
+def test_hold_is_latched_and_enable_needs_fresh_commands():
+    wd = CommandWatchdog(6, stale_limit_ticks=2)
+    _feed(wd, 0)
+    wd.update(0)
+    wd.update(5)
+    assert wd.state == WatchdogState.HOLDING
+    _feed(wd, 6, limbs=range(5))
+    assert wd.update(6) == WatchdogState.HOLDING  # fresh again is not enough: latched
+    ok, reason = wd.enable(6)
+    assert not ok and '[6]' in reason
+    _feed(wd, 7)
+    ok, reason = wd.enable(7)
+    assert ok and wd.state == WatchdogState.RUNNING
+
+
+def test_external_fault_holds_with_its_reason():
+    wd = CommandWatchdog(6, stale_limit_ticks=5)
+    _feed(wd, 0)
+    wd.update(0)
+    wd.fault('drive node 0x13: FAULT (overcurrent)')
+    assert wd.state == WatchdogState.HOLDING and 'node 0x13' in wd.reason
+
+
+def test_bad_limit_is_refused():
+    with pytest.raises(ValueError, match='stale_limit_ticks must be >= 1'):
+        CommandWatchdog(6, 0)
+
+
+def test_period_monitor_counts_missed_ticks_and_jitter():
+    mon = PeriodMonitor(0.001)
+    t = 0.0
+    for _ in range(100):
+        mon.tick(t)
+        t += 0.001
+    t += 0.002  # two ticks missed
+    mon.tick(t)
+    summary = mon.summary()
+    assert summary['missed_ticks'] == 2
+    assert summary['period_max_us'] == pytest.approx(3000.0)
+    assert summary['ticks'] == 101
+
+
+def test_sample_window_keeps_only_the_newest():
+    w = SampleWindow(4)
+    for v in range(10):
+        w.add(float(v))
+    np.testing.assert_array_equal(np.sort(w.values()), [6.0, 7.0, 8.0, 9.0])
+    assert w.count == 10
+    assert w.max() == 9.0
