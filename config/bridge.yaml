@@ -9,14 +9,17 @@
       # /bridge/enable (std_srvs/Trigger).
       stale_limit_periods: 20
     lockstep:
-      # Wall-clock seconds to wait for the six commands of a tick before republishing the
-      # tick's state (lost-message recovery), and before advancing without them (a missing
-      # limb then ages by one period per timeout, and the watchdog holds all limbs).
-      resend_s: 0.1
+      # Wall-clock seconds to wait for the six commands of a tick before advancing without
+      # them: a missing limb then ages by one period per timeout, and the watchdog holds all
+      # limbs. Messages are reliable (no loss between matched endpoints), so this only acts
+      # when a controller is dead or hung.
       timeout_s: 0.5
       # Start ticking at once (true), or only when /bridge/start (std_srvs/Trigger) is
       # called, e.g. after a recorder has subscribed to every topic.
       autostart: true
+      # Simulated time (s) at which the clock stops (the last tick); 0 = run until stopped.
+      # The demo uses it so every run records exactly the same ticks.
+      end_s: 0.0
     diagnostics_period_s: 1.0         # /diagnostics publishing period (s, wall clock)
     markers_period_s: 0.05            # /platform/markers period (s); 0 disables
     sim:

@@ -106,7 +106,7 @@ def write_overrides(path: Path, scenario: DemoScenario) -> None:
         '/**': {
             'ros__parameters': {
                 'trajectory': {'min_duration_s': scenario.move_duration_s},
-                'lockstep': {'autostart': False},
+                'lockstep': {'autostart': False, 'end_s': scenario.end_s},
                 'bag': {'deterministic': True},
             }
         }

@@ -27,7 +27,7 @@ def _params(tmp_path) -> Path:
         '/**:\n  ros__parameters:\n'
         '    watchdog:\n'
         f'      stale_limit_periods: {STALE_LIMIT}\n'
-        '    lockstep:\n      resend_s: 0.05\n      timeout_s: 0.1\n'
+        '    lockstep:\n      timeout_s: 0.1\n'
         '    diagnostics_period_s: 0.2\n'
     )
     return path

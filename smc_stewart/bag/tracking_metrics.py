@@ -119,17 +119,6 @@ def tracking_metrics(
     error = series.platform_position_m - series.reference_position_m
     norm = np.linalg.norm(error, axis=1)
     limb_error = series.limb_tip_m - series.limb_reference_m
-    startup_max = 0.0
-    if segments:
-        # The whole-run figures cover the experiment (first move to the end); what comes
-        # before is the start-up (the dual-stage scheme re-centring the piezo), reported apart.
-        first, last = min(s[1] for s in segments), max(s[2] for s in segments)
-        before = series.time_s < first
-        startup_max = float(norm[before].max()) if np.any(before) else 0.0
-        keep = (series.time_s >= first) & (series.time_s < last)
-        error, norm = error[keep], norm[keep]
-        limb_keep = (series.limb_time_s >= first) & (series.limb_time_s < last)
-        limb_error = limb_error[limb_keep]
     rows = []
     for label, start, end in segments:
         sel = (series.time_s >= start) & (series.time_s < end)
@@ -145,6 +134,17 @@ def tracking_metrics(
                 'platform_px_rms_error_m': float(_rms(error[sel, 0])),
             }
         )
+    startup_max = 0.0
+    if segments:
+        # The whole-run figures cover the experiment (first move to the end); what comes
+        # before is the start-up (the dual-stage scheme re-centring the piezo), reported apart.
+        first, last = min(s[1] for s in segments), max(s[2] for s in segments)
+        before = series.time_s < first
+        startup_max = float(norm[before].max()) if np.any(before) else 0.0
+        keep = (series.time_s >= first) & (series.time_s < last)
+        error, norm = error[keep], norm[keep]
+        limb_keep = (series.limb_time_s >= first) & (series.limb_time_s < last)
+        limb_error = limb_error[limb_keep]
     return TrackingMetrics(
         platform_rms_error_m=float(_rms(norm)),
         platform_max_error_m=float(norm.max()),

@@ -63,16 +63,12 @@ class BridgeSettings:
         self.stale_limit = require_int(
             params, 'watchdog.stale_limit_periods', min_value=1, max_value=10000
         )
-        self.resend_s = require_float(params, 'lockstep.resend_s', min_value=0.001)
         self.timeout_s = require_float(params, 'lockstep.timeout_s', min_value=0.001)
-        if self.timeout_s < self.resend_s:
-            raise ConfigError(
-                f"parameter 'lockstep.timeout_s' = {self.timeout_s}: must be >= "
-                f"'lockstep.resend_s' = {self.resend_s}"
-            )
         self.diagnostics_period_s = require_float(params, 'diagnostics_period_s', min_value=0.01)
         self.markers_period_s = require_float(params, 'markers_period_s', min_value=0.0)
         self.autostart = require_bool(params, 'lockstep.autostart')
+        end_s = require_float(params, 'lockstep.end_s', min_value=0.0)
+        self.end_tick = int(round(end_s * self.rate_hz)) if end_s > 0 else None
 
 
 def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
@@ -117,8 +113,7 @@ class BridgeNode(Node):
         self._fk_failures = 0
         self._unknown_stamp = 0
         self._lockstep_timeouts = 0
-        self._resends = 0
-        self._resends_this_tick = 0
+        self._finished = False
         self._last_state_mono = time.monotonic()
         self._period = PeriodMonitor(1.0 / s.rate_hz)
         self._latency_s = SampleWindow(4096)
@@ -156,7 +151,7 @@ class BridgeNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self._lockstep:
             # Poll for the lockstep deadlines; the tick itself is driven by command arrival.
-            self.create_timer(min(s.resend_s, 0.02), self._lockstep_poll, clock=steady)
+            self.create_timer(min(s.timeout_s / 5, 0.02), self._lockstep_poll, clock=steady)
         else:
             self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
@@ -185,6 +180,13 @@ class BridgeNode(Node):
 
     def _advance_tick(self) -> None:
         """One loop period: advance the plant, sample, publish, apply the next outputs."""
+        end = self._settings.end_tick
+        if self._lockstep and end is not None and self._tick >= end:
+            if not self._finished:
+                self._finished = True
+                self._backend.hold()
+                self.get_logger().info(f'lockstep end reached at tick {self._tick}: clock stopped')
+            return
         now = time.monotonic()
         self._period.tick(now)
         if self._tick >= 0:
@@ -208,7 +210,6 @@ class BridgeNode(Node):
         self._publish_state(stamp_ns, macro, tip)
         self._update_pose(stamp_ns, tip)
         self._last_state_mono = now
-        self._resends_this_tick = 0
 
     def _publish_state(self, stamp_ns: int, macro: np.ndarray, tip: np.ndarray) -> None:
         if self._clock_pub is not None:
@@ -318,8 +319,8 @@ class BridgeNode(Node):
         return None
 
     def _lockstep_poll(self) -> None:
-        if self._tick < 0:
-            return  # not started (lockstep.autostart false, /bridge/start not called yet)
+        if self._tick < 0 or self._finished:
+            return  # not started (lockstep.autostart false, /bridge/start not yet), or ended
         waited = time.monotonic() - self._last_state_mono
         if waited >= self._settings.timeout_s:
             missing = [i + 1 for i in np.flatnonzero(self._cmd_tick < self._tick)]
@@ -330,14 +331,6 @@ class BridgeNode(Node):
                     f'{self._settings.timeout_s:g} s; advancing without them'
                 )
             self._advance_tick()
-        elif waited >= self._settings.resend_s * (self._resends_this_tick + 1):
-            # Republish the same tick (same stamp, same data): a lost message is recovered,
-            # and nodes answer a duplicate from their cache without stepping twice.
-            self._resends += 1
-            self._resends_this_tick += 1
-            if self._clock_pub is not None:
-                self._clock_pub.publish(self._clock_msg)
-            self._state_pub.publish(self._state_msg)
 
     def _on_start(self, _request, response):
         if self._tick >= 0:
@@ -385,7 +378,6 @@ class BridgeNode(Node):
             'holds': wd.hold_count,
             'rejected_commands': self._unknown_stamp,
             'lockstep_timeouts': self._lockstep_timeouts,
-            'lockstep_resends': self._resends,
             'fk_failures': self._fk_failures,
             'pose_position_m': self._pose.position_m.tolist(),
             **self._backend.diagnostics(),

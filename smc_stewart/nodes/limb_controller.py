@@ -7,9 +7,8 @@ steps the law once and publishes ``/limb_<i>/command`` stamped t_k (motor curren
 voltage V in ``effort``).
 
 Lockstep: the command for t_k is computed only when both the state and the reference of
-t_k are here, whichever arrives second; a repeated state (the bridge's lost-message resend)
-is answered from a cache without stepping the law twice. Real time: the newest reference is
-used.
+t_k are here, whichever arrives second. Real time: the newest reference is used. A sample
+is never stepped twice.
 
 Hold detection: the state message reports the outputs in force; when they differ from this
 node's last command the limb was held (or the drive was waiting), so the law restarts
@@ -127,10 +126,8 @@ class LimbControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         stamp_ns = m.stamp_to_ns(msg.header.stamp)
-        if stamp_ns == self._last_stamp_ns:
-            # The bridge resent this tick: answer with the same command, do not step twice.
-            self._cmd_pub.publish(self._cmd_msg)
-            return
+        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+            return  # a sample that is not newer than the last one computed: never step twice
         try:
             macro, tip = m.state_arrays(msg)
             effort = np.asarray(msg.effort, dtype=float).reshape(m.N_LIMBS, 2)

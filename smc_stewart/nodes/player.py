@@ -11,7 +11,8 @@ Replaying only ``/platform/pose_setpoint`` into a live graph re-runs an experime
 
 The schedule runs in a worker thread that waits on an event (so stopping is immediate);
 the executor keeps spinning in the main thread. Parameters: ``bag_path``, ``rate``,
-``loop``, ``topics``, ``start_offset_s``, ``clock`` and the ``bag.*`` keys of config/bag.yaml.
+``loop``, ``topics``, ``start_offset_s``, ``clock``, ``wait_for_subscribers`` and the
+``bag.*`` keys of config/bag.yaml.
 """
 
 from __future__ import annotations
@@ -34,12 +35,14 @@ from smc_stewart.bag.qos import rclpy_qos_from_dicts
 from smc_stewart.bag.reader import BagReader
 from smc_stewart.bag.replay import PlaybackOptions, playback_schedule
 from smc_stewart.core.params import ConfigError, load_params
+from smc_stewart.nodes.common import parse_node_args
 from smc_stewart.nodes.recorder import message_class
 
 __all__ = ['PlayerNode', 'main', 'run_player']
 
 NODE_NAME = 'player'
 CLOCK_TOPIC = '/clock'
+SUBSCRIBER_POLL_S = 0.05  # seconds between subscription-count checks
 
 
 class PlayerNode(Node):
@@ -62,6 +65,7 @@ class PlayerNode(Node):
             topics=tuple(t for t in topics if t),
             start_offset_s=float(self.declare_parameter('start_offset_s', 0.0).value),
             clock=bool(self.declare_parameter('clock', False).value),
+            wait_for_subscribers=bool(self.declare_parameter('wait_for_subscribers', False).value),
         )
         if not bag_path:
             raise ConfigError("parameter 'bag_path' is empty: which bag should be played?")
@@ -103,7 +107,24 @@ class PlayerNode(Node):
         msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
         self._clock_pub.publish(msg)
 
+    def _wait_for_subscribers(self) -> bool:
+        """Until every replay publisher is matched (or the timeout); False if stopped."""
+        deadline = time.monotonic() + self.options.wait_timeout_s
+        while time.monotonic() < deadline:
+            waiting = [t for t, p in self._publishers_by_topic.items()
+                       if p.get_subscription_count() == 0]  # fmt: skip
+            if not waiting:
+                return True
+            if self._stop.wait(SUBSCRIBER_POLL_S):
+                return False
+        self.get_logger().warning(
+            f'no subscriber after {self.options.wait_timeout_s} s on {waiting}: playing anyway'
+        )
+        return True
+
     def _play(self) -> None:
+        if self.options.wait_for_subscribers and not self._wait_for_subscribers():
+            return
         if self._stop.wait(self.options.delay_s):
             return
         clock_period_ns = int(1e9 / self.options.clock_rate_hz)
@@ -157,6 +178,7 @@ def run_player(
     start_offset_s: float = 0.0,
     clock: bool = False,
     delay_s: float | None = None,
+    wait_for_subscribers: bool = False,
     ros_args: Sequence[str] = (),
     params_files: Sequence[str] = (),
 ) -> int:
@@ -168,6 +190,7 @@ def run_player(
         Parameter('loop', Parameter.Type.BOOL, bool(loop)),
         Parameter('start_offset_s', Parameter.Type.DOUBLE, float(start_offset_s)),
         Parameter('clock', Parameter.Type.BOOL, bool(clock)),
+        Parameter('wait_for_subscribers', Parameter.Type.BOOL, bool(wait_for_subscribers)),
     ]
     if topics:
         overrides.append(Parameter('topics', Parameter.Type.STRING_ARRAY, list(topics)))
@@ -196,7 +219,14 @@ def _run(make_node) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run smc_stewart player --ros-args -p bag_path:=BAG [-p rate:=2.0 ...]``."""
-    rclpy.init(args=list(sys.argv if argv is None else argv))
+    args = parse_node_args(
+        'player',
+        'Replay the rosbag2 MCAP bag bag_path with its original timing and QoS. Parameters: '
+        'rate, loop, topics, start_offset_s, clock (publish /clock), wait_for_subscribers, '
+        'config/bag.yaml (bag.playback_*). Example: --ros-args -p bag_path:=run1 -p rate:=2.0',
+        argv,
+    )
+    rclpy.init(args=args)
     return _run(PlayerNode)
 
 

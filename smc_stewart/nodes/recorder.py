@@ -38,11 +38,12 @@ from smc_stewart.bag.schemas import has_leading_stamp, leading_stamp_ns, message
 from smc_stewart.bag.writer import BagWriter, WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
+from smc_stewart.nodes.common import parse_node_args
 
 __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
 
 NODE_NAME = 'recorder'
-# Hidden/infrastructure topics rosbag2 also leaves out of "all" unless asked for.
+# Infrastructure topics left out of "all" (name them explicitly to record them).
 EXCLUDED_BY_DEFAULT = frozenset({'/parameter_events', '/rosout'})
 DETERMINISTIC_HOLD_NS = 50_000_000  # log time an instant stays open for late messages
 DRAIN_MAX_PER_TOPIC = 1000  # messages taken per topic per wake-up (bounds one callback)
@@ -315,7 +316,14 @@ def run_recorder(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run smc_stewart recorder --ros-args -p output_dir:=OUT [-p topics:=[...]]``."""
-    args = list(sys.argv if argv is None else argv)
+    args = parse_node_args(
+        'recorder',
+        'Record topics (parameter topics, empty: all, discovered while running) into the '
+        'rosbag2 MCAP bag directory output_dir. Parameters: config/bag.yaml (bag.*); '
+        'SIGINT/SIGTERM close the bag. Example: --ros-args -p output_dir:=run1 '
+        '-p topics:="[\'/limbs/state\']"',
+        argv,
+    )
     rclpy.init(args=args)
     node = None
     try:

@@ -96,10 +96,7 @@ class TrajectoryNode(Node):
     def _on_clock(self, msg: ClockMsg) -> None:
         now_ns = m.stamp_to_ns(msg.clock)
         if self._last_clock_ns is not None and now_ns <= self._last_clock_ns:
-            if now_ns == self._last_clock_ns:
-                self._pose_ref_pub.publish(self._pose_msg)  # the bridge resent this tick
-                self._limb_ref_pub.publish(self._limb_msg)
-            return
+            return  # not a new tick
         if self._last_clock_ns is None:
             self._publish_reference(now_ns)  # the very first tick needs its own reference
         self._last_clock_ns = now_ns
