@@ -18,6 +18,8 @@ setup(
         (f'share/{PACKAGE}/config/presets', glob('config/presets/*.yaml')),
     ],
     install_requires=['setuptools'],
+    # MuJoCo is needed only by `smc-stewart verify-kinematics` (the independent check).
+    extras_require={'mujoco': ['mujoco']},
     zip_safe=True,
     maintainer='smc_stewart developers',
     maintainer_email='smc-stewart@example.org',

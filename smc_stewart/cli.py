@@ -19,14 +19,13 @@ from collections.abc import Sequence
 from smc_stewart import __version__
 
 # Modules under smc_stewart.commands that provide verbs (each has ``register(subparsers)``).
-COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design']
+COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design', 'verify']
 
 # Verbs of the contract (ARCHITECTURE.md section 3) whose implementation has not landed yet:
 # verb -> (one-line help, the issue that delivers it). They are listed in --help and say so
 # plainly when called, with exit code 2, instead of pretending to work.
 PLANNED_VERBS: dict[str, tuple[str, int]] = {
     'bench': ('real-time rate and tracking benchmarks', 7),
-    'verify-kinematics': ('check our kinematics against an independent MuJoCo model', 9),
 }
 
 

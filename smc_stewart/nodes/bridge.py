@@ -397,7 +397,7 @@ class BridgeNode(Node):
         """Hold every limb and release the back-end (called before the node is destroyed)."""
         self._backend.hold()
         self._backend.close()
-        self.get_logger().info('bridge stopped: all limbs held')
+        self.get_logger().info(f'bridge stopped at tick {self._tick}: all limbs held')
 
 
 def _shutdown(nodes) -> None:

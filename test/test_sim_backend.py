@@ -1,0 +1,53 @@
+"""The bridge's sim back-end: the Backend contract, the hold, and both limb-load models."""
+
+import numpy as np
+import pytest
+
+from smc_stewart.core.geometry import PlatformGeometry
+from smc_stewart.core.kinematics import jacobian
+from smc_stewart.core.params import ConfigError, load_params
+from smc_stewart.core.platform_load import limb_forces_from_wrench
+from smc_stewart.hardware.sim import STANDARD_GRAVITY_M_S2, SimBackend
+
+FILES = ['system', 'platform', 'limb', 'bridge']
+
+
+def _backend(**overrides) -> SimBackend:
+    params = load_params(FILES)
+    params.update(overrides)
+    return SimBackend(params, PlatformGeometry.from_params(params))
+
+
+def test_hold_zeroes_currents_and_keeps_the_piezo_voltages():
+    sim = _backend()
+    sim.apply(np.full(6, 0.1), np.linspace(10.0, 60.0, 6))
+    sim.advance()
+    sim.hold()
+    np.testing.assert_array_equal(sim.applied_current_a, 0.0)
+    np.testing.assert_array_equal(sim.applied_voltage_v, np.linspace(10.0, 60.0, 6))
+
+
+def test_same_seed_same_measurements():
+    a, b = _backend(), _backend()
+    for sim in (a, b):
+        sim.apply(np.full(6, 0.05), np.full(6, 20.0))
+        for _ in range(20):
+            sim.advance()
+    for x, y in zip(a.read(), b.read(), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_static_payload_loads_every_limb_through_the_jacobian_statics():
+    sim = _backend(**{'sim.payload_kg': 3.0})
+    g = sim.geometry
+    sim.set_platform_pose(g.home_position_m, np.eye(3))
+    weight = np.array([0, 0, -3.0 * STANDARD_GRAVITY_M_S2, 0, 0, 0])
+    expected = limb_forces_from_wrench(jacobian(g, g.home_position_m, np.eye(3)), -weight)
+    np.testing.assert_allclose(sim.diagnostics()['external_force_n'], expected)
+    # The six forces carry the weight: the vertical components add up to it.
+    assert np.sum(expected) > 3.0 * STANDARD_GRAVITY_M_S2
+
+
+def test_negative_payload_is_refused():
+    with pytest.raises(ConfigError, match="'sim.payload_kg' = -1.0: must be >= 0"):
+        _backend(**{'sim.payload_kg': -1.0})
