@@ -113,7 +113,7 @@ def test_valid_setpoint_is_accepted_and_tracked(graph, ros_processes):
     assert wait_for(arrived, 120.0, interval_s=0.5), graph.describe()
 
 
-def test_killing_one_controller_holds_every_limb(graph, ros_processes):
+def test_killing_one_controller_holds_every_limb(graph, ros_processes, tmp_path):
     pids = _pids(graph)
     victim = pids['limb_controller_3']
     os.kill(victim, signal.SIGKILL)
@@ -135,6 +135,20 @@ def test_killing_one_controller_holds_every_limb(graph, ros_processes):
     answer = _probe(ros_processes, 'enable')
     assert answer['ok'] and answer['success'] is False
     assert '[3]' in answer['message']
+    # A new controller for limb 3: still held until the explicit re-enable, which then works
+    # and the platform resumes where it stood (bumpless: no jump of the measured pose).
+    ros_processes.python(
+        '-m', 'smc_stewart.nodes.limb_controller', '--ros-args', '--params-file',
+        str(tmp_path / 'test_graph.yaml'), '-p', 'use_sim_time:=true', '-p', 'limb:=3',
+        '-r', '__node:=limb_controller_3', name='limb_controller_3_again',
+    )  # fmt: skip
+    assert wait_for(lambda: _probe(ros_processes, 'enable')['success'], 90.0, interval_s=1.0)
+    assert _probe(ros_processes, 'running', '60', timeout=90)['ok']
+    before = np.array(hold['bridge']['pose_position_m'].strip('[]').split(','), dtype=float)
+    after = _probe(ros_processes, 'pose', '/platform/pose')['position_m']
+    np.testing.assert_allclose(after, before, atol=1e-6)
+    rc, text = _send(ros_processes, '1e-5', '0', '0.3', '0', '0', '0')
+    assert rc == 0, text
 
 
 @pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])

@@ -60,7 +60,7 @@ class TrajectoryNode(Node):
         self._geometry = self._planner.geometry
         self._monitor = PeriodMonitor(1.0 / rate_hz)
         self._last_clock_ns: int | None = None
-        self._measured: Pose | None = None
+        self._measured_msg: PoseStamped | None = None
         self._enabled_seen = False
         self._held = False
         self._last_status = ''
@@ -165,11 +165,7 @@ class TrajectoryNode(Node):
     # ---- safety ---------------------------------------------------------------------------
 
     def _on_measured(self, msg: PoseStamped) -> None:
-        position, quaternion = m.pose_arrays(msg)
-        try:
-            self._measured = Pose.from_quaternion(position, quaternion)
-        except ValueError:
-            self._measured = None
+        self._measured_msg = msg  # converted only when needed (a re-seed), not every tick
 
     def _on_enabled(self, msg: Bool) -> None:
         if msg.data:
@@ -182,9 +178,15 @@ class TrajectoryNode(Node):
             self._reseed('safe hold')
 
     def _reseed(self, why: str) -> None:
-        if self._measured is None:
+        if self._measured_msg is None:
+            self.get_logger().error(f'{why}: no measured pose received; reference unchanged')
             return
-        self._planner.hold_at(self._measured, self._planner.now_s)
+        try:
+            measured = Pose.from_quaternion(*m.pose_arrays(self._measured_msg))
+        except ValueError as exc:
+            self.get_logger().error(f'{why}: measured pose unusable ({exc}); reference unchanged')
+            return
+        self._planner.hold_at(measured, self._planner.now_s)
         self.get_logger().warning(f'{why}: plan dropped, reference held at the measured pose')
 
     # ---- diagnostics ---------------------------------------------------------------------
