@@ -28,7 +28,9 @@
       ball_screw_home_position_m: 0.0125
       # Micro stage: piezo stack stroke per limb (m) and its extension at the home pose (m).
       piezo_stroke_m: 2.0e-5
-      piezo_home_position_m: 0.0
+      # The dual-stage controller holds the piezo at mid-stroke (limb.yaml
+      # control.micro.centre_m), so it can move both ways.
+      piezo_home_position_m: 1.0e-5
       # Optional spherical-joint angle limits: the angle between the limb and its direction at
       # the home pose, at the base joint and at the platform joint (rad).
       joint_angle_limits_enabled: false

@@ -65,9 +65,10 @@ def test_home_lengths_are_equal_by_symmetry_and_match_the_vector_loop(geometry):
     assert geometry.home_height_m == 0.3
 
 
-def test_default_stroke_is_the_ball_screw_centred_plus_the_piezo(geometry):
-    np.testing.assert_allclose(geometry.min_elongation_m, -0.0125)
-    np.testing.assert_allclose(geometry.max_elongation_m, 0.0125 + 20e-6)
+def test_default_stroke_is_the_ball_screw_centred_plus_the_piezo_centred(geometry):
+    # 25 mm ball-screw centred on the home length, 20 um piezo held at mid-stroke at home.
+    np.testing.assert_allclose(geometry.min_elongation_m, -0.0125 - 10e-6)
+    np.testing.assert_allclose(geometry.max_elongation_m, 0.0125 + 10e-6)
     assert geometry.base_joint_max_angle_rad is None
     assert not geometry.joint_angle_limits_enabled
 

@@ -157,7 +157,12 @@ class LimbControllerNode(Node):
         start = time.perf_counter()
         if (applied_current, applied_voltage) != self._last_command:
             # Not applied (hold, waiting, first tick): restart from what acts on the limb.
-            self._law.reset()  # TODO bumpless: start from applied_current, applied_voltage
+            self._law.reset(
+                current_a=applied_current,
+                voltage_v=applied_voltage,
+                macro_position_m=macro,
+                tip_position_m=tip,
+            )
             self._restarts += 1
         current, voltage = self._law.step(
             np.array([ref[0]]), np.array([ref[1]]), np.array([macro]), np.array([tip])

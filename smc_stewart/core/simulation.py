@@ -1,0 +1,197 @@
+"""Core-only closed-loop simulation of limb controllers and plants, with the transport delay.
+
+Timing per tick ``k`` (as in the ROS graph, ``control.transport_delay_samples = d``):
+
+1. the sensors are read: ``y(k) = plant.measure()``;
+2. the controller computes ``u(k)`` from ``r(k)`` and ``y(k)``;
+3. the plant advances one period with ``u(k - d)`` held (the command computed ``d`` ticks
+   ago; zero before the first one arrives).
+
+Metrics use the true tip position (not the measurement): ``error = r - q2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smc_stewart.core.dual_stage import PiezoController, make_limb_controller
+from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
+from smc_stewart.core.params import require_float, require_int
+
+__all__ = ['SimulationResult', 'sigmoid_profile', 'simulate', 'simulate_limb']
+
+
+@dataclass
+class SimulationResult:
+    """Signals have shape ``(n, N)`` (limb index first, time last); metrics shape ``(n,)``.
+
+    Attributes
+    ----------
+    time_s : ndarray (N,)
+    reference_m, tip_position_m, macro_position_m, piezo_extension_m, error_m : ndarray (n, N)
+        ``error_m = reference_m - tip_position_m`` (true positions).
+    current_a, voltage_v : ndarray (n, N)
+        Commands as applied to the plant.
+    rms_error_m, max_error_m : ndarray (n,)
+        RMS and largest absolute error over the evaluation window.
+    window : slice
+        Samples the metrics cover.
+    diagnostics : dict
+        The controller's :meth:`diagnostics` at the end.
+    """
+
+    time_s: np.ndarray
+    reference_m: np.ndarray
+    tip_position_m: np.ndarray
+    macro_position_m: np.ndarray
+    piezo_extension_m: np.ndarray
+    current_a: np.ndarray
+    voltage_v: np.ndarray
+    error_m: np.ndarray
+    rms_error_m: np.ndarray
+    max_error_m: np.ndarray
+    window: slice
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+
+def sigmoid_profile(
+    amplitude_m: float | np.ndarray,
+    duration_s: float,
+    period_s: float,
+    start_s: float = 0.0,
+    total_s: float | None = None,
+    steepness: float = 1.0,
+    n: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Thesis-style sigmoid from 0 to ``amplitude_m``: position and velocity, shape (n, N).
+
+    ``s(tau) = 1 / (1 + exp(-k (2 tau - 1) / (tau (1 - tau))))`` for ``tau`` in (0, 1), 0
+    before ``start_s``, 1 after ``start_s + duration_s`` (smooth, finite support).
+    """
+    total = start_s + duration_s if total_s is None else total_s
+    t = np.arange(int(round(total / period_s)) + 1) * period_s
+    tau = np.clip((t - start_s) / duration_s, 0.0, 1.0)
+    inside = (tau > 0.0) & (tau < 1.0)
+    ti = tau[inside]
+    arg = np.clip(steepness * (2.0 * ti - 1.0) / (ti * (1.0 - ti)), -700.0, 700.0)
+    s = np.where(tau >= 1.0, 1.0, 0.0)
+    ds = np.zeros_like(tau)
+    si = 1.0 / (1.0 + np.exp(-arg))
+    s[inside] = si
+    ds[inside] = (
+        si * (1.0 - si) * steepness * (2.0 * ti * ti - 2.0 * ti + 1.0) / (ti * (1.0 - ti)) ** 2
+    )
+    amp = np.broadcast_to(np.asarray(amplitude_m, float), (n,))[:, None]
+    return amp * s[None, :], amp * ds[None, :] / duration_s
+
+
+def simulate(
+    plant: DualStageLimbPlant,
+    controller,
+    reference_m: np.ndarray,
+    reference_velocity_m_s: np.ndarray,
+    period_s: float,
+    delay_samples: int = 1,
+    external_force_n: np.ndarray | None = None,
+    evaluate_from_s: float = 0.0,
+) -> SimulationResult:
+    """Run ``controller`` against ``plant`` over the reference (see the module docstring).
+
+    Parameters
+    ----------
+    plant : DualStageLimbPlant
+    controller
+        Object with ``step(r, rdot, macro, tip) -> (current, voltage)`` and ``diagnostics()``.
+    reference_m, reference_velocity_m_s : ndarray, shape (n, N)
+    period_s : float
+    delay_samples : int
+        Transport delay between computing and applying a command.
+    external_force_n : ndarray, shape (n,) or (n, N), optional
+        Tip force (N, positive compressing).
+    evaluate_from_s : float
+        Start of the metric window.
+    """
+    n, steps = reference_m.shape
+    if external_force_n is not None:
+        f = np.asarray(external_force_n, float)
+        force = np.broadcast_to(f[:, None] if f.ndim == 1 else f, (n, steps))
+    else:
+        force = None
+    out = {k: np.empty((n, steps)) for k in ('tip', 'macro', 'piezo', 'current', 'voltage')}
+    pending_i = [np.zeros(n)] * delay_samples
+    pending_v = [plant.applied_voltage_v] * delay_samples
+    for k in range(steps):
+        out['tip'][:, k] = plant.tip_position_m
+        out['macro'][:, k] = plant.macro_position_m
+        out['piezo'][:, k] = plant.piezo_extension_m
+        qm, tip = plant.measure()
+        i_cmd, v_cmd = controller.step(reference_m[:, k], reference_velocity_m_s[:, k], qm, tip)
+        pending_i.append(i_cmd)
+        pending_v.append(v_cmd)
+        i_app, v_app = pending_i.pop(0), pending_v.pop(0)
+        out['current'][:, k] = i_app
+        out['voltage'][:, k] = v_app
+        plant.step(i_app, v_app, None if force is None else force[:, k])
+    time_s = np.arange(steps) * period_s
+    error = reference_m - out['tip']
+    window = slice(int(round(evaluate_from_s / period_s)), steps)
+    ew = error[:, window]
+    return SimulationResult(
+        time_s=time_s,
+        reference_m=reference_m,
+        tip_position_m=out['tip'],
+        macro_position_m=out['macro'],
+        piezo_extension_m=out['piezo'],
+        current_a=out['current'],
+        voltage_v=out['voltage'],
+        error_m=error,
+        rms_error_m=np.sqrt(np.mean(ew * ew, axis=1)),
+        max_error_m=np.max(np.abs(ew), axis=1),
+        window=window,
+        diagnostics=controller.diagnostics(),
+    )
+
+
+def simulate_limb(
+    params: Mapping[str, Any],
+    mode: str,
+    reference_m: np.ndarray,
+    reference_velocity_m_s: np.ndarray,
+    evaluate_from_s: float = 0.0,
+    external_force_n: np.ndarray | None = None,
+    plant_params: Mapping[str, Any] | None = None,
+    seed: int = 0,
+) -> SimulationResult:
+    """Build plant and controller from parameters and :func:`simulate`.
+
+    ``mode`` is a :func:`~smc_stewart.core.dual_stage.make_limb_controller` mode or
+    ``piezo`` (:class:`~smc_stewart.core.dual_stage.PiezoController`, reference = piezo
+    extension). ``plant_params`` (default ``params``) builds the true plant, so a perturbed
+    plant can be run under nominal gains.
+    """
+    n = reference_m.shape[0]
+    period_s = 1.0 / require_float(params, 'rate_hz', min_value=0.0, min_inclusive=False)
+    plant = DualStageLimbPlant.from_params(
+        params if plant_params is None else plant_params, n, period_s, seed
+    )
+    if mode == 'piezo':
+        from smc_stewart.core.dual_stage import LimbControlConfig
+
+        controller = PiezoController(LimbControlConfig.from_params(params), n, period_s)
+    else:
+        controller = make_limb_controller(params, n, period_s, mode)
+    delay = require_int(params, 'control.transport_delay_samples', min_value=0)
+    return simulate(
+        plant,
+        controller,
+        reference_m,
+        reference_velocity_m_s,
+        period_s,
+        delay,
+        external_force_n,
+        evaluate_from_s,
+    )

@@ -1,0 +1,116 @@
+"""Gain design analysis (python-control) and the ``design`` verb."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import pytest
+
+from smc_stewart.commands.design import run as design_run
+from smc_stewart.core.ball_screw import BallScrewParams
+from smc_stewart.core.design import UnstableGains, analyse, check_stable
+from smc_stewart.core.params import ConfigError, load_params
+
+LOOPS = {
+    'macro',
+    'micro',
+    'macro_observer',
+    'micro_observer',
+    'force_observer',
+    'pid_macro',
+    'pid_micro',
+}
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_params(('system', 'limb'))
+
+
+@pytest.fixture(scope='module')
+def report_1khz(params):
+    return analyse(params, 1000.0)
+
+
+def test_configured_gains_are_stable_at_1khz_with_one_sample_delay(report_1khz):
+    assert set(report_1khz.loops) >= LOOPS
+    assert report_1khz.stable
+    for name, loop in report_1khz.loops.items():
+        assert max(math.hypot(*p) for p in loop.poles) < 1.0, name
+
+
+def test_main_loops_have_usable_margins(report_1khz):
+    for name in ('macro', 'micro', 'pid_macro', 'pid_micro'):
+        loop = report_1khz.loops[name]
+        assert loop.phase_margin_deg > 30.0, name
+        assert loop.gain_margin_db > 6.0, name
+
+
+def test_pid_baseline_has_the_same_bandwidth_as_smc(report_1khz):
+    for stage in ('macro', 'micro'):
+        smc, pid = report_1khz.loops[stage], report_1khz.loops[f'pid_{stage}']
+        assert pid.crossover_hz == pytest.approx(smc.crossover_hz, rel=0.02)
+
+
+def test_perturbed_plants_stay_stable(report_1khz):
+    perturbed = [n for n in report_1khz.loops if '_x' in n or n.endswith('presliding')]
+    assert len(perturbed) == 6
+    assert all(report_1khz.loops[n].stable for n in perturbed)
+
+
+def test_json_has_the_contract_keys(report_1khz):
+    doc = json.loads(json.dumps(report_1khz.to_json()))
+    assert set(doc) == {'rate_hz', 'loops'}
+    for loop in doc['loops'].values():
+        assert set(loop) == {'stable', 'poles', 'gain_margin_db', 'phase_margin_deg'}
+        assert all(len(p) == 2 for p in loop['poles'])
+
+
+def test_gains_for_1khz_are_refused_at_100hz_naming_the_loop(params):
+    with pytest.raises(UnstableGains, match='macro'):
+        check_stable(params, 100.0)
+
+
+def test_thesis_10khz_gains_are_unstable_at_1khz(params):
+    # C = 800, D = 2000, K = 25 (thesis Sec. 4.3), K read as K~ of (2.14): K = K~ m_N / K_N
+    screw = BallScrewParams.from_params(params)
+    thesis = dict(params)
+    thesis['control.macro.c_per_s'] = 800.0
+    thesis['control.macro.d_per_s'] = 2000.0
+    thesis['control.macro.gain_k'] = 25.0 * screw.reflected_mass_kg / screw.force_constant_n_per_a
+    report = analyse(thesis, 1000.0)
+    assert not report.loops['macro'].stable
+
+
+def test_non_positive_rate_is_refused(params):
+    with pytest.raises(ConfigError, match='rate_hz'):
+        analyse(params, 0.0)
+
+
+def _args(**kw):
+    base = {'rate': None, 'params': [], 'json': True}
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def test_design_verb_prints_one_json_document(capsys):
+    code = design_run(_args())
+    out = capsys.readouterr().out
+    doc = json.loads(out)
+    assert code == 0
+    assert doc['rate_hz'] == 1000.0
+    assert set(doc['loops']) >= LOOPS
+
+
+def test_design_verb_exits_1_when_unstable(capsys):
+    assert design_run(_args(rate=100.0, json=False)) == 1
+    assert 'UNSTABLE' in capsys.readouterr().out
+
+
+def test_design_verb_exits_2_on_bad_params(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    control:\n      macro:\n        gain_k: -1.0\n')
+    assert design_run(_args(params=[str(bad)])) == 2
+    assert 'control.macro.gain_k' in capsys.readouterr().err
