@@ -142,7 +142,7 @@ def test_killing_one_controller_holds_every_limb(graph, ros_processes, tmp_path)
         str(tmp_path / 'test_graph.yaml'), '-p', 'use_sim_time:=true', '-p', 'limb:=3',
         '-r', '__node:=limb_controller_3', name='limb_controller_3_again',
     )  # fmt: skip
-    assert wait_for(lambda: _probe(ros_processes, 'enable')['success'], 90.0, interval_s=1.0)
+    assert wait_for(lambda: _probe(ros_processes, 'enable').get('success'), 90.0, interval_s=1.0)
     assert _probe(ros_processes, 'running', '60', timeout=90)['ok']
     before = np.array(hold['bridge']['pose_position_m'].strip('[]').split(','), dtype=float)
     after = _probe(ros_processes, 'pose', '/platform/pose')['position_m']

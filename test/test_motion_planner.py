@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from smc_stewart.core.kinematics import Pose
 from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
@@ -113,3 +115,28 @@ def test_full_schedule_is_refused(planner):
         small.submit(_home(planner), IDENTITY_Q, 'base', start_time_s=1.0 + k)
     with pytest.raises(RejectedSetpoint, match='schedule full'):
         small.submit(_home(planner), IDENTITY_Q, 'base', start_time_s=9.0)
+
+
+_any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_near_home = st.floats(-0.03, 0.03)
+
+
+@given(
+    position=st.tuples(_near_home, _near_home, st.floats(0.25, 0.35))
+    | st.tuples(*[_any_float] * 3),
+    quaternion=st.tuples(*[_any_float] * 4) | st.tuples(*[st.floats(-1, 1)] * 4),
+    frame=st.sampled_from(['base', 'world', '', 'base ']),
+    start=_any_float,
+)
+def test_any_setpoint_is_either_accepted_or_refused_with_a_reason(
+    position, quaternion, frame, start
+):
+    """Nothing a user sends may raise anything but RejectedSetpoint, or corrupt the reference."""
+    planner = MotionPlanner.from_params(load_params(['system', 'platform', 'trajectory']))
+    try:
+        planner.submit(position, quaternion, frame, start_time_s=start)
+    except RejectedSetpoint as exc:
+        assert exc.reason
+    ref, _ = planner.step(0.001)
+    assert np.all(np.isfinite(ref.elongations_m))
+    assert np.all(np.isfinite(ref.sample.position_m))

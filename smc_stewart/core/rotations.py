@@ -75,7 +75,8 @@ def quaternion_error(q) -> str:
         return f'quaternion must have 4 components (x, y, z, w), got shape {arr.shape}'
     if not np.all(np.isfinite(arr)):
         return f'quaternion {arr.tolist()} is not finite'
-    norm = float(np.linalg.norm(arr))
+    with np.errstate(over='ignore'):  # a huge component is refused below, not warned about
+        norm = float(np.linalg.norm(arr))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         return (
             f'quaternion {arr.tolist()} has norm {norm:.9g}, expected 1 within '

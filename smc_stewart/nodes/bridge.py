@@ -323,7 +323,7 @@ class BridgeNode(Node):
             return  # not started (lockstep.autostart false, /bridge/start not yet), or ended
         waited = time.monotonic() - self._last_state_mono
         if waited >= self._settings.timeout_s:
-            missing = [i + 1 for i in np.flatnonzero(self._cmd_tick < self._tick)]
+            missing = [int(i) + 1 for i in np.flatnonzero(self._cmd_tick < self._tick)]
             self._lockstep_timeouts += 1
             if self._lockstep_timeouts == 1 or self._lockstep_timeouts % 100 == 0:
                 self.get_logger().warning(
@@ -344,8 +344,11 @@ class BridgeNode(Node):
         ok, reason = self._watchdog.enable(max(self._tick - 1, 0))
         response.success = ok
         response.message = reason
-        level = self.get_logger().info if ok else self.get_logger().warning
-        level(f'enable requested: {reason}')
+        # (rclpy fixes a call site's severity at its first call: one call per severity.)
+        if ok:
+            self.get_logger().info(f'enable requested: {reason}')
+        else:
+            self.get_logger().warning(f'enable requested: {reason}')
         self._publish_enabled()
         return response
 
