@@ -21,6 +21,7 @@ import numpy as np
 from smc_stewart.core.dual_stage import PiezoController, make_limb_controller
 from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
 from smc_stewart.core.params import require_float, require_int
+from smc_stewart.core.trajectory import SigmoidProfile
 
 __all__ = ['SimulationResult', 'sigmoid_profile', 'simulate', 'simulate_limb']
 
@@ -69,22 +70,13 @@ def sigmoid_profile(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Thesis-style sigmoid from 0 to ``amplitude_m``: position and velocity, shape (n, N).
 
-    ``s(tau) = 1 / (1 + exp(-k (2 tau - 1) / (tau (1 - tau))))`` for ``tau`` in (0, 1), 0
-    before ``start_s``, 1 after ``start_s + duration_s`` (smooth, finite support).
+    The trajectory node's profile (:class:`~smc_stewart.core.trajectory.SigmoidProfile`,
+    flat ends) sampled at the loop period: 0 before ``start_s``, the amplitude after
+    ``start_s + duration_s``.
     """
     total = start_s + duration_s if total_s is None else total_s
     t = np.arange(int(round(total / period_s)) + 1) * period_s
-    tau = np.clip((t - start_s) / duration_s, 0.0, 1.0)
-    inside = (tau > 0.0) & (tau < 1.0)
-    ti = tau[inside]
-    arg = np.clip(steepness * (2.0 * ti - 1.0) / (ti * (1.0 - ti)), -700.0, 700.0)
-    s = np.where(tau >= 1.0, 1.0, 0.0)
-    ds = np.zeros_like(tau)
-    si = 1.0 / (1.0 + np.exp(-arg))
-    s[inside] = si
-    ds[inside] = (
-        si * (1.0 - si) * steepness * (2.0 * ti * ti - 2.0 * ti + 1.0) / (ti * (1.0 - ti)) ** 2
-    )
+    s, ds, _ = SigmoidProfile(steepness).evaluate((t - start_s) / duration_s)
     amp = np.broadcast_to(np.asarray(amplitude_m, float), (n,))[:, None]
     return amp * s[None, :], amp * ds[None, :] / duration_s
 
