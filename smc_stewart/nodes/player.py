@@ -206,6 +206,10 @@ def _run(make_node) -> int:
         _spin_until_done(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
     except (BagError, ConfigError) as exc:
         print(f'player: {exc}', file=sys.stderr)
         return 1

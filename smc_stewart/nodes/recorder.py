@@ -263,6 +263,11 @@ class RecorderNode(Node):
         if self._failed:
             return
         try:
+            # Messages that reached the middleware before the stop belong to the recording.
+            self._drain()
+        except RuntimeError as exc:  # rclpy's RCLError once the context is shut down
+            self.get_logger().debug(f'no final drain: {exc}')
+        try:
             if self._held:
                 self._write_held()
             self._writer.close()
@@ -303,6 +308,10 @@ def run_recorder(
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
     except (BagError, ConfigError) as exc:
         print(f'recorder: {exc}', file=sys.stderr)
         return 1
@@ -331,6 +340,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
     except (BagError, ConfigError) as exc:
         print(f'recorder: {exc}', file=sys.stderr)
         return 1

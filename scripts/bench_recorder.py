@@ -1,0 +1,228 @@
+#!/usr/bin/env python3
+"""Recorder throughput under the 1 kHz graph's load: messages/s, MB/s and CPU share.
+
+One process publishes what the running graph publishes (ARCHITECTURE.md section 2) at
+``--rate`` (default 1000 Hz): 8 JointState topics (``/limbs/reference``, ``/limbs/state``,
+``/limb_<i>/command`` x 6), 2 PoseStamped (``/platform/pose_reference``, ``/platform/pose``)
+and ``/diagnostics`` (DiagnosticArray) at 10 Hz. Another process runs ``smc-stewart record``
+(all topics). Over a measuring window of ``--duration`` seconds, once the recorder has
+subscribed to every topic, the script reads the recorder's CPU time from
+``/proc/<pid>/stat`` and afterwards counts the messages the bag holds in that window.
+
+Prints one JSON object: ``messages_per_s`` and ``payload_mb_per_s`` (recorded, in the
+window), ``file_mb_per_s`` (bag bytes on disk per second of recording),
+``recorder_cpu_share`` (CPU seconds per wall second: 1.0 = one core busy),
+``published_per_s`` (what the publisher sent in the window), and ``recorded_ratio`` /
+``dropped`` over the whole recording, from gaps in the publishers' sequence numbers.
+
+Usage: ``.venv/bin/python scripts/bench_recorder.py [--duration 10] [--rate 1000]``
+(run with ``AMENT_PREFIX_PATH`` unset or pointing at the ROS install; a private ROS domain
+is chosen from ``--domain``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+JOINT_TOPICS = ['/limbs/reference', '/limbs/state'] + [f'/limb_{i}/command' for i in range(1, 7)]
+POSE_TOPICS = ['/platform/pose_reference', '/platform/pose']
+DIAGNOSTICS_EVERY = 100  # ticks: 10 Hz at 1 kHz
+MB = 1e6
+
+
+def _publish(rate_hz: float) -> int:
+    """Child process: publish the graph's topics until SIGINT; print the counts as JSON."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    rclpy.init()
+    node = Node('bench_graph_load')
+    joints = {t: node.create_publisher(JointState, t, 10) for t in JOINT_TOPICS}
+    poses = {t: node.create_publisher(PoseStamped, t, 10) for t in POSE_TOPICS}
+    diagnostics = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    names = {
+        '/limbs/reference': [f'limb_{i}' for i in range(1, 7)],
+        '/limbs/state': [f'limb_{i}_{p}' for i in range(1, 7) for p in ('macro', 'tip')],
+    }
+    for i in range(1, 7):
+        names[f'/limb_{i}/command'] = [f'limb_{i}_motor', f'limb_{i}_piezo']
+    sent = {'ticks': 0, 'messages': 0, 'window_start': None, 'window_messages': 0}
+
+    def tick() -> None:
+        sent['ticks'] += 1
+        stamp = node.get_clock().now().to_msg()
+        for topic, pub in joints.items():
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.name = names[topic]
+            msg.position = [1e-6 * sent['ticks']] * len(names[topic])
+            msg.velocity = [0.0] * len(names[topic])
+            pub.publish(msg)
+        for pub in poses.values():
+            msg = PoseStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = 'base'
+            msg.pose.position.z = 0.3
+            msg.pose.orientation.w = 1.0
+            pub.publish(msg)
+        sent['messages'] += len(joints) + len(poses)
+        if sent['ticks'] % DIAGNOSTICS_EVERY == 0:
+            status = DiagnosticStatus(name='bench', message='ok', hardware_id='sim')
+            status.values = [KeyValue(key='tick', value=str(sent['ticks']))]
+            diagnostics.publish(DiagnosticArray(header=msg.header, status=[status]))
+            sent['messages'] += 1
+
+    def mark(_signum, _frame) -> None:  # SIGUSR1: the parent starts its window now
+        sent['window_start'] = sent['messages']
+
+    def mark_end(_signum, _frame) -> None:  # SIGUSR2: the window ends now
+        sent['window_messages'] = sent['messages'] - (sent['window_start'] or 0)
+
+    signal.signal(signal.SIGUSR1, mark)
+    signal.signal(signal.SIGUSR2, mark_end)
+    # A load generator, not a control node: keep the average rate exact by publishing every
+    # tick that is due (rclpy timers at 1 kHz fall behind in Python), sleeping in between.
+    period_s = 1.0 / rate_hz
+    start = time.monotonic()
+    try:
+        while rclpy.ok():
+            due = int((time.monotonic() - start) / period_s)
+            while sent['ticks'] < due:
+                tick()
+            rclpy.spin_once(node, timeout_sec=0.0)
+            time.sleep(max(0.0, start + (sent['ticks'] + 1) * period_s - time.monotonic()))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        print(json.dumps(sent), flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """utime + stime of a process [s] from /proc/<pid>/stat."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    ticks = int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15 of stat(5))
+    return ticks / os.sysconf('SC_CLK_TCK')
+
+
+def _wait_for(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=10.0, help='measuring window [s]')
+    parser.add_argument('--rate', type=float, default=1000.0, help='graph rate [Hz]')
+    parser.add_argument('--domain', type=int, default=73, help='ROS_DOMAIN_ID to use')
+    parser.add_argument('--compression', default='zstd', choices=('zstd', 'lz4', 'none'))
+    parser.add_argument('--publish', action='store_true', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.publish:
+        return _publish(args.rate)
+
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(args.domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    work = Path(tempfile.mkdtemp(prefix='bench_recorder_'))
+    bag = work / 'bag'
+    logs = {name: open(work / f'{name}.log', 'w+') for name in ('pub', 'rec')}  # noqa: SIM115
+    pub = subprocess.Popen(
+        [sys.executable, __file__, '--publish', '--rate', str(args.rate)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=logs['pub'],
+        text=True,
+    )
+    rec = subprocess.Popen(
+        [sys.executable, '-m', 'smc_stewart.cli', 'record', str(bag),
+         '--compression', args.compression],
+        env=env,
+        stdout=logs['rec'],
+        stderr=subprocess.STDOUT,
+        text=True,
+    )  # fmt: skip
+    try:
+        topics = [*JOINT_TOPICS, *POSE_TOPICS, '/diagnostics']
+
+        def subscribed() -> bool:
+            logs['rec'].seek(0)
+            text = logs['rec'].read()
+            return all(f'recording {t} [' in text for t in topics)
+
+        if not _wait_for(subscribed, 60.0):
+            raise RuntimeError(f'recorder did not subscribe to every topic; log in {work}')
+        time.sleep(1.0)  # let queues settle
+        cpu0, t0_ns, wall0 = _cpu_s(rec.pid), time.time_ns(), time.monotonic()
+        pub_cpu0 = _cpu_s(pub.pid)
+        pub.send_signal(signal.SIGUSR1)
+        time.sleep(args.duration)
+        pub.send_signal(signal.SIGUSR2)
+        cpu1, t1_ns, wall1 = _cpu_s(rec.pid), time.time_ns(), time.monotonic()
+        pub_cpu1 = _cpu_s(pub.pid)
+        time.sleep(0.5)  # the window's last messages reach the recorder
+        rec.send_signal(signal.SIGINT)
+        rec.wait(60)
+        pub.send_signal(signal.SIGINT)
+        out, _ = pub.communicate(timeout=60)
+        sent = json.loads(out.strip().splitlines()[-1])
+    finally:
+        for proc in (rec, pub):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    from smc_stewart.bag.reader import BagReader
+
+    reader = BagReader(bag)
+    count = 0
+    payload = 0
+    for message in reader.messages(start_ns=t0_ns, end_ns=t1_ns):
+        count += 1
+        payload += len(message.data)
+    # Losses from the publishers' sequence numbers (stored per message): a gap is a drop.
+    seq: dict[str, list[int]] = {}
+    for message in reader.messages():
+        seq.setdefault(message.topic, []).append(message.sequence)
+    expected = sum(max(v) - min(v) + 1 for v in seq.values() if min(v) > 0)
+    recorded = sum(len(v) for v in seq.values() if min(v) > 0)
+    window_s = wall1 - wall0
+    file_bytes = sum(p.stat().st_size for p in reader.files)
+    result = {
+        'rate_hz': args.rate,
+        'duration_s': round(window_s, 3),
+        'compression': args.compression,
+        'messages_per_s': round(count / window_s, 1),
+        'payload_mb_per_s': round(payload / window_s / MB, 3),
+        'file_mb_per_s': round(file_bytes / (reader.duration_ns / 1e9) / MB, 3),
+        'recorder_cpu_share': round((cpu1 - cpu0) / window_s, 3),
+        'publisher_cpu_share': round((pub_cpu1 - pub_cpu0) / window_s, 3),
+        'published_per_s': round(sent['window_messages'] / window_s, 1),
+        'recorded_ratio': round(recorded / max(1, expected), 5),
+        'dropped': expected - recorded,
+        'cpu_count': os.cpu_count(),
+    }
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
