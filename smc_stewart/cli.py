@@ -19,29 +19,11 @@ from collections.abc import Sequence
 from smc_stewart import __version__
 
 # Modules under smc_stewart.commands that provide verbs (each has ``register(subparsers)``).
-COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design', 'verify']
-
-# Verbs of the contract (ARCHITECTURE.md section 3) whose implementation has not landed yet:
-# verb -> (one-line help, the issue that delivers it). They are listed in --help and say so
-# plainly when called, with exit code 2, instead of pretending to work.
-PLANNED_VERBS: dict[str, tuple[str, int]] = {
-    'bench': ('real-time rate and tracking benchmarks', 7),
-}
-
-
-def _planned(verb: str, issue: int):
-    def run(_args: argparse.Namespace) -> int:
-        print(
-            f'smc-stewart {verb}: not yet available in this version (planned in issue {issue}).',
-            file=sys.stderr,
-        )
-        return 2
-
-    return run
+COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design', 'verify', 'bench']
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser: every registered verb plus the planned ones."""
+    """The full argument parser: every registered verb."""
     parser = argparse.ArgumentParser(
         prog='smc-stewart',
         description='Sliding-mode control of a dual-stage 6-dof Stewart platform (ROS 2 Jazzy).',
@@ -50,12 +32,6 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest='verb', metavar='VERB')
     for name in COMMAND_MODULES:
         importlib.import_module(f'smc_stewart.commands.{name}').register(subparsers)
-    for verb, (help_text, issue) in PLANNED_VERBS.items():
-        if verb in subparsers.choices:
-            continue
-        sub = subparsers.add_parser(verb, help=f'{help_text} [not yet available]')
-        sub.add_argument('rest', nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-        sub.set_defaults(func=_planned(verb, issue))
     return parser
 
 

@@ -66,12 +66,3 @@ def test_unknown_verb_is_refused():
 )
 def test_split_ros_args(argv, app, ros):
     assert cli.split_ros_args(argv) == (app, ros)
-
-
-def test_planned_verbs_say_so_plainly():
-    for verb, (_help, issue) in cli.PLANNED_VERBS.items():
-        done = _run(verb)
-        assert done.returncode == 2
-        assert f'issue {issue}' in done.stderr
-        assert 'Traceback' not in done.stderr
-        break  # one subprocess is enough to prove the mechanism; the rest share it

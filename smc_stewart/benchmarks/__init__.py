@@ -1,0 +1,1 @@
+"""Benchmarks behind ``smc-stewart bench``: the thesis experiments and the real-time rate."""

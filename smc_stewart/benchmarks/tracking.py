@@ -1,0 +1,159 @@
+"""The thesis experiments as a benchmark table (ARCHITECTURE.md section 4), in simulation.
+
+Every row is a closed loop at ``rate_hz`` with the graph's one period of transport delay
+(:func:`smc_stewart.core.simulation.simulate_limb`, the same plants and controllers the bridge
+and the limb controller nodes run), errors on the TRUE positions (not the sensors):
+
+- piezo alone, SMC + disturbance observer: 1 Hz sine 11 +/- 11 um, 5 nm and 1 nm steps
+  (thesis Sec. 4.3);
+- one dual-stage limb: 0.5, 1 and 1.5 mm sigmoids (Sec. 5.3-5.5);
+- the platform: p_x sigmoids of 0.2 mm, 0.1 mm and 50 um, other coordinates held (Sec. 7.3);
+  limb references by inverse kinematics (6.33), the six limbs simulated together, and the
+  platform pose by forward kinematics of the true limb lengths.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from smc_stewart.core.geometry import PlatformGeometry
+from smc_stewart.core.kinematics import Pose, forward_kinematics
+from smc_stewart.core.params import require_float
+from smc_stewart.core.simulation import sigmoid_profile, simulate_limb
+from smc_stewart.core.trajectory import PoseTrajectory, TrajectoryLimits, limb_references
+
+LIMB_CONTROLLERS = ('smc_dob_dual', 'smc_dob_single', 'pid_dual', 'pid_single')
+PIEZO_CONTROLLER = 'smc_dob'
+HOLD_BEFORE_S = 0.5  # rest before each move (s): the start-up transient is not scored
+SETTLE_AFTER_S = 0.5  # rest after each move, scored (s)
+MOVE_DURATION_S = 1.0  # duration of the sigmoid moves (s)
+PIEZO_BIAS_M = 10e-6  # the piezo steps start from mid-stroke (m)
+
+
+@dataclass(frozen=True)
+class Row:
+    scenario: str
+    controller: str
+    rms_error_m: float
+    max_error_m: float
+    error_of: str
+
+    def to_json(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def _period(params: Mapping[str, Any]) -> float:
+    return 1.0 / require_float(params, 'rate_hz', min_value=1.0)
+
+
+def _piezo_metrics(res, reference: np.ndarray) -> tuple[float, float]:
+    """Errors of the piezo extension itself (the nut, unpowered, is not part of the loop)."""
+    error = (reference - res.piezo_extension_m)[:, res.window]
+    return float(np.sqrt(np.mean(error**2))), float(np.abs(error).max())
+
+
+def piezo_rows(params: Mapping[str, Any]) -> list[Row]:
+    ts = _period(params)
+    t = np.arange(int(round(3.0 / ts))) * ts
+    w = 2.0 * np.pi
+    rows = []
+    ref = (11e-6 + 11e-6 * np.sin(w * t))[None]
+    sine = simulate_limb(
+        params, 'piezo', ref, (11e-6 * w * np.cos(w * t))[None], evaluate_from_s=1.0
+    )  # fmt: skip
+    rows.append(
+        Row('piezo_sine_1hz', PIEZO_CONTROLLER, *_piezo_metrics(sine, ref), 'piezo extension')
+    )
+    for name, step_m in (('piezo_step_5nm', 5e-9), ('piezo_step_1nm', 1e-9)):
+        n = int(round(2.0 / ts))
+        ref = np.full((1, n), PIEZO_BIAS_M)
+        ref[0, int(round(1.0 / ts)) :] += step_m
+        res = simulate_limb(params, 'piezo', ref, np.zeros_like(ref), evaluate_from_s=1.1)
+        # A step is judged relative to the level before it: the extension is measured as tip
+        # minus encoder, whose absolute offset (within one 16.5 nm count) is not the loop's.
+        z = res.piezo_extension_m[0]
+        before = z[int(round(0.8 / ts)) : int(round(1.0 / ts))].mean()
+        error = ((z - before) - (ref[0] - PIEZO_BIAS_M))[res.window]
+        rows.append(
+            Row(name, PIEZO_CONTROLLER, float(np.sqrt(np.mean(error**2))),
+                float(np.abs(error).max()), 'piezo step, relative to the level before it')
+        )  # fmt: skip
+    return rows
+
+
+def limb_rows(params: Mapping[str, Any]) -> list[Row]:
+    ts = _period(params)
+    rows = []
+    for name, amplitude in (
+        ('limb_sigmoid_0.5mm', 0.5e-3),
+        ('limb_sigmoid_1mm', 1.0e-3),
+        ('limb_sigmoid_1.5mm', 1.5e-3),
+    ):
+        ref, rate = sigmoid_profile(
+            amplitude, MOVE_DURATION_S, ts, start_s=HOLD_BEFORE_S,
+            total_s=HOLD_BEFORE_S + MOVE_DURATION_S + SETTLE_AFTER_S,
+        )  # fmt: skip
+        for mode in LIMB_CONTROLLERS:
+            res = simulate_limb(params, mode, ref, rate, evaluate_from_s=HOLD_BEFORE_S)
+            rows.append(Row(name, mode, *_metrics(res), 'limb tip'))
+    return rows
+
+
+def platform_rows(params: Mapping[str, Any]) -> list[Row]:
+    ts = _period(params)
+    geometry = PlatformGeometry.from_params(params)
+    limits = TrajectoryLimits.from_params({**params, 'trajectory.min_duration_s': MOVE_DURATION_S})
+    home = Pose.home(geometry)
+    rows = []
+    for name, px in (
+        ('platform_px_0.2mm', 0.2e-3),
+        ('platform_px_0.1mm', 0.1e-3),
+        ('platform_px_50um', 50e-6),
+    ):
+        goal = Pose(home.position_m + [px, 0.0, 0.0], np.eye(3))
+        move = PoseTrajectory.plan(home, goal, limits)
+        total = HOLD_BEFORE_S + move.duration_s + SETTLE_AFTER_S
+        t = np.arange(int(round(total / ts)) + 1) * ts
+        sample = move.sample(t - HOLD_BEFORE_S)
+        elongation, rate = limb_references(geometry, sample)
+        for mode in LIMB_CONTROLLERS:
+            res = simulate_limb(
+                params, mode, elongation.T, rate.T, evaluate_from_s=HOLD_BEFORE_S
+            )  # fmt: skip
+            lengths = geometry.home_lengths_m + res.tip_position_m.T  # true limb lengths
+            fk = forward_kinematics(geometry, lengths, seed=home)
+            error = np.linalg.norm(fk.position_m - sample.position_m, axis=-1)[res.window]
+            rows.append(
+                Row(name, mode, float(np.sqrt(np.mean(error**2))), float(error.max()),
+                    'platform position (FK of true limb lengths)')
+            )  # fmt: skip
+    return rows
+
+
+def _metrics(res) -> tuple[float, float]:
+    return float(np.max(res.rms_error_m)), float(np.max(res.max_error_m))
+
+
+GROUPS: dict[str, Callable[..., list[Row]]] = {
+    'piezo': piezo_rows,
+    'limb': limb_rows,
+    'platform': platform_rows,
+}
+
+
+def run(params: Mapping[str, Any], groups=tuple(GROUPS), progress=None) -> list[Row]:
+    """All rows of the chosen groups; ``progress(done, total, name)`` after each group.
+
+    ``plant.perturbation.*`` (e.g. ``config/presets/plant_errors_plus30.yaml``) changes only
+    the true plants, never the controllers' nominal design: the no-retuning case.
+    """
+    rows: list[Row] = []
+    for k, group in enumerate(groups):
+        rows += GROUPS[group](params)
+        if progress is not None:
+            progress(k + 1, len(groups), group)
+    return rows

@@ -1,0 +1,69 @@
+"""The benchmark verbs: the tracking table's rows, and the real-time rate run over DDS."""
+
+import json
+import math
+
+import pytest
+
+from smc_stewart.benchmarks.tracking import LIMB_CONTROLLERS, piezo_rows, platform_rows
+from smc_stewart.core.params import load_params
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_params(['system', 'platform', 'limb'])
+
+
+def test_piezo_rows_resolve_nanometre_steps(params):
+    rows = {r.scenario: r for r in piezo_rows(params)}
+    assert set(rows) == {'piezo_sine_1hz', 'piezo_step_5nm', 'piezo_step_1nm'}
+    # A 1 nm step with a 1 nm sensor: the settled error stays below the step itself.
+    assert rows['piezo_step_1nm'].rms_error_m < 1e-9
+    assert rows['piezo_step_5nm'].rms_error_m < 1e-9
+    assert rows['piezo_sine_1hz'].rms_error_m < 30e-9
+
+
+@pytest.mark.slow
+def test_platform_rows_cover_every_controller_and_dual_stage_wins(params):
+    rows = platform_rows(params)
+    assert {(r.scenario, r.controller) for r in rows} == {
+        (s, c)
+        for s in ('platform_px_0.2mm', 'platform_px_0.1mm', 'platform_px_50um')
+        for c in LIMB_CONTROLLERS
+    }
+    by = {(r.scenario, r.controller): r for r in rows}
+    for scenario in ('platform_px_0.2mm', 'platform_px_0.1mm'):
+        assert by[scenario, 'smc_dob_dual'].rms_error_m < by[scenario, 'pid_single'].rms_error_m
+    assert all(math.isfinite(r.rms_error_m) and r.max_error_m >= r.rms_error_m for r in rows)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_rate_refuses_a_rate_the_gains_are_not_designed_for(ros_processes, tmp_path):
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '200', '--duration', '1',
+        '--work-dir', str(tmp_path), name='bench_rate',
+    )  # fmt: skip
+    assert proc.wait(300) == 1, proc.describe()
+    assert 'exited at start' in proc.stderr()
+    assert 'unstable at rate_hz = 200' in (tmp_path / 'logs' / 'limb_controller_1.log').read_text()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_rate_reports_the_contract_keys(ros_processes, tmp_path):
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '1000', '--duration', '3',
+        '--work-dir', str(tmp_path), name='bench_rate',
+    )  # fmt: skip
+    assert proc.wait(300) == 0, proc.describe()
+    result = json.loads(proc.stdout())
+    for key in ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',
+                'command_latency_p50_us', 'command_latency_p99_us'):  # fmt: skip
+        assert key in result, key
+    assert result['rate_hz'] == 1000.0
+    assert result['ticks'] > 0
+    assert 0.0 <= result['on_time_ratio'] <= 1.0
+    assert set(result['cpu_share']) == {'bridge', 'trajectory'} | {
+        f'limb_controller_{i}' for i in range(1, 7)
+    }
