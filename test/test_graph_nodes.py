@@ -219,3 +219,25 @@ def test_lockstep_demo_is_reproducible(ros_processes, tmp_path):
     assert results[0]['platform_max_error_m'] < 1e-6
     assert (tmp_path / 'a' / 'metrics.json').is_file()
     assert (tmp_path / 'a' / 'tracking.png').stat().st_size > 10_000
+
+
+def test_replaying_the_setpoints_of_a_bag_reruns_the_experiment(ros_processes, tmp_path):
+    """Record a demo, then play only its /platform/pose_setpoint into a fresh live graph."""
+    demo = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'demo', '--out', str(tmp_path / 'demo'), '--params',
+        str(_short_scenario(tmp_path)), '--no-plot', name='demo',
+    )  # fmt: skip
+    assert demo.wait(600) == 0, demo.describe()
+    graph = _launch(ros_processes, tmp_path)
+    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], graph.describe()
+    player = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'play', str(tmp_path / 'demo' / 'bag'), '--topics',
+        '/platform/pose_setpoint', '--wait-for-subscribers', name='play',
+    )  # fmt: skip
+    assert player.wait(120) == 0, player.describe()
+
+    def reached():
+        pose = _probe(ros_processes, 'pose', '/platform/pose_reference')
+        return abs(pose['position_m'][0] - 5e-5) < 1e-9
+
+    assert wait_for(reached, 180.0, interval_s=1.0), graph.describe()
