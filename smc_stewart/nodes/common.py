@@ -84,6 +84,10 @@ def run_nodes(
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGTERM shut the context down while a callback was publishing (RCLError): a stop.
     except ConfigError as exc:
         print(f'error: {exc}', file=sys.stderr)
         code = 2
