@@ -16,7 +16,10 @@ setup(
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/presets', glob('config/presets/*.yaml')),
+        (f'share/{PACKAGE}/eds', glob('smc_stewart/hardware/eds/*.eds')),
     ],
+    # The CANopen object dictionaries of the drive simulator travel with the package too.
+    package_data={'smc_stewart.hardware': ['eds/*.eds']},
     install_requires=['setuptools'],
     # MuJoCo is needed only by `smc-stewart verify-kinematics` (the independent check).
     extras_require={'mujoco': ['mujoco']},

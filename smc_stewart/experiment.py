@@ -30,6 +30,7 @@ from smc_stewart.core.params import (
 )
 
 NS_PER_S = 1_000_000_000
+RECORDER_DRAIN_S = 1.0  # wall seconds between stopping the graph and stopping the recorder
 RECORDED_TOPICS = (
     '/clock',
     '/limbs/reference',
@@ -106,7 +107,10 @@ def write_overrides(path: Path, scenario: DemoScenario) -> None:
         '/**': {
             'ros__parameters': {
                 'trajectory': {'min_duration_s': scenario.move_duration_s},
-                'lockstep': {'autostart': False, 'end_s': scenario.end_s},
+                # A long bounded wait: on a loaded machine a late command must be waited for,
+                # not skipped, or the run would not be reproducible (a dead node still is
+                # detected, after this many seconds per tick).
+                'lockstep': {'autostart': False, 'end_s': scenario.end_s, 'timeout_s': 5.0},
                 'bag': {'deterministic': True},
             }
         }
@@ -141,6 +145,16 @@ class _Driver:
         self.node.create_subscription(
             DiagnosticStatus, m.SETPOINT_STATUS, self.verdicts.append, m.SETPOINT_QOS
         )
+        # Newest stamp seen per per-tick topic: the run is over only when the last tick's
+        # commands and the reference after it were published (then every run records the
+        # same messages).
+        self.newest_ns: dict[str, int] = {}
+        from sensor_msgs.msg import JointState
+
+        for topic in [m.LIMBS_REFERENCE, *(m.command_topic(i) for i in range(1, m.N_LIMBS + 1))]:
+            self.node.create_subscription(
+                JointState, topic, lambda msg, t=topic: self._on_tick_msg(t, msg), m.CONTROL_QOS
+            )
         self.setpoints = self.node.create_publisher(PoseStamped, m.POSE_SETPOINT, m.SETPOINT_QOS)
         self.start_client = self.node.create_client(Trigger, m.START_SERVICE)
         self._pose_type = PoseStamped
@@ -148,6 +162,18 @@ class _Driver:
 
     def _on_clock(self, msg) -> None:
         self.clock_ns = self.m.stamp_to_ns(msg.clock)
+
+    def _on_tick_msg(self, topic: str, msg) -> None:
+        stamp = self.m.stamp_to_ns(msg.header.stamp)
+        self.newest_ns[topic] = max(stamp, self.newest_ns.get(topic, -1))
+
+    def last_tick_complete(self, end_ns: int, period_ns: int) -> bool:
+        """The commands of the last tick and the reference after it have been published."""
+        m = self.m
+        commands = all(
+            self.newest_ns.get(m.command_topic(i), -1) >= end_ns for i in range(1, m.N_LIMBS + 1)
+        )
+        return commands and self.newest_ns.get(m.LIMBS_REFERENCE, -1) >= end_ns + period_ns
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -311,12 +337,18 @@ def run_demo(
         progress.close()
         if not finished:
             raise RuntimeError(f'scenario not finished within {scenario.run_timeout_s:g} s wall')
+        period_ns = int(round(NS_PER_S / rate_hz))
+        if not driver.spin_until(lambda: driver.last_tick_complete(end_ns, period_ns), 30.0):
+            raise RuntimeError('the last tick was not completed by every node within 30 s')
         run_wall_s = time.monotonic() - run_start
     finally:
         if driver is not None:
             driver.close()
-        recorder_proc.stop()
+        # The graph first (nothing more is published), then a moment for the messages in
+        # flight to reach the recorder, then the recorder: it drains its queues on SIGINT.
         graph.stop()
+        time.sleep(RECORDER_DRAIN_S)
+        recorder_proc.stop()
     series = load_run(bag_dir)
     metrics = tracking_metrics(series, scenario.segments())
     result = {

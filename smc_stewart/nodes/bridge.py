@@ -49,7 +49,7 @@ from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
 from smc_stewart.nodes.markers import platform_markers
 
-DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge')
+DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
 NS_PER_S = 1_000_000_000
 
 
@@ -124,7 +124,9 @@ class BridgeNode(Node):
         self._state_pub = self.create_publisher(JointState, m.LIMBS_STATE, qos)
         self._pose_pub = self.create_publisher(PoseStamped, m.POSE_MEASURED, qos)
         self._true_pose_pub = (
-            self.create_publisher(PoseStamped, m.POSE_TRUE, qos) if s.backend == 'sim' else None
+            self.create_publisher(PoseStamped, m.POSE_TRUE, qos)
+            if self._backend.true_tip_position_m() is not None  # sim, or simulated drives
+            else None
         )
         self._clock_pub = self.create_publisher(ClockMsg, m.CLOCK, qos) if self._lockstep else None
         self._enabled_pub = self.create_publisher(Bool, m.ENABLED, m.LATCHED_QOS)

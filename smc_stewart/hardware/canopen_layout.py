@@ -1,0 +1,485 @@
+"""The CANopen network of the rig, from ``config/canopen.yaml``: nodes, PDO map, scaling, bus.
+
+One validated object shared by the back-end (master side) and the drive simulator (device
+side), so both speak the same frame layout. Validation refuses, with the key and the value:
+overlapping node IDs, an unknown python-can interface, a PDO map without the objects the
+loop needs, and a loop rate the bus cannot carry (:mod:`smc_stewart.hardware.bus_load`),
+saying the highest rate it supports on this bus and on the alternative (classic CAN vs FD).
+
+Frame layout per loop cycle (synchronous, transmission type 1): one SYNC; per limb the
+drive's RPDO1 (controlword 0x6040 + target torque 0x6071) and TPDO1 (statusword 0x6041 +
+position actual 0x6064); per I/O node its analogue outputs 0x6412 (piezo voltage) packed
+into RPDOs and its analogue inputs 0x6402 (tip sensors) into TPDOs, as many 32-bit channels
+per PDO as a frame carries (2 on classic CAN, 16 on CAN FD), at most 4 PDOs each way.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smc_stewart.core.ball_screw import BallScrewParams
+from smc_stewart.core.params import (
+    ConfigError,
+    config_dir,
+    load_params,
+    require_array,
+    require_bool,
+    require_float,
+    require_int,
+    require_str,
+)
+from smc_stewart.hardware.bus_load import BusTiming, CycleLoad, cycle_load
+
+__all__ = [
+    'CanopenLayout',
+    'IoPdo',
+    'drive_eds_path',
+    'io_eds_path',
+    'make_network',
+    'with_canopen_defaults',
+]
+
+N_LIMBS = 6
+PREFIX = 'canopen.'
+
+# Object dictionary indices (CiA 301 / 401 / 402).
+CONTROLWORD = 0x6040
+STATUSWORD = 0x6041
+MODES_OF_OPERATION = 0x6060
+MODES_OF_OPERATION_DISPLAY = 0x6061
+POSITION_ACTUAL = 0x6064
+TARGET_TORQUE = 0x6071
+MAX_TORQUE = 0x6072
+MOTOR_RATED_CURRENT = 0x6075
+ERROR_CODE = 0x603F
+PRODUCER_HEARTBEAT = 0x1017
+DEVICE_TYPE = 0x1000
+ANALOGUE_INPUT_32 = 0x6402
+ANALOGUE_OUTPUT_32 = 0x6412
+CYCLIC_SYNCHRONOUS_TORQUE = 10  # 0x6060 mode
+SYNC_COB_ID = 0x080
+RPDO_COB_BASE = (0x200, 0x300, 0x400, 0x500)  # pre-defined connection set, + node ID
+TPDO_COB_BASE = (0x180, 0x280, 0x380, 0x480)
+MAX_PDOS = 4  # per direction, as in the shipped EDS
+IO_CHANNELS = 8  # analogue channels of the shipped I/O module EDS
+CHANNEL_BYTES = 4  # 32-bit analogue values
+NOTIFIER_CYCLE_S = 0.05  # seconds: receive-thread poll, bounds the time to close the bus
+
+# Object sizes (bytes) of the drive objects a PDO may map.
+DRIVE_OBJECT_BYTES = {
+    (0x6040, 0): 2,
+    (0x6041, 0): 2,
+    (0x603F, 0): 2,
+    (0x6060, 0): 1,
+    (0x6061, 0): 1,
+    (0x6064, 0): 4,
+    (0x6071, 0): 2,
+    (0x6072, 0): 2,
+    (0x6077, 0): 2,
+}
+
+
+def eds_path(name: str) -> Path:
+    """A shipped EDS file: beside this module (source tree, package data), else in the
+    installed share directory (``share/smc_stewart/eds``, next to ``config/``)."""
+    here = Path(str(resources.files('smc_stewart.hardware'))) / 'eds' / name
+    if here.is_file():
+        return here
+    shared = config_dir().parent / 'eds' / name
+    if shared.is_file():
+        return shared
+    raise ConfigError(f'EDS file {name} not found in {here.parent} or {shared.parent}')
+
+
+def drive_eds_path() -> Path:
+    """The shipped EDS of the CiA 402 drive."""
+    return eds_path('smc_drive402.eds')
+
+
+def io_eds_path() -> Path:
+    """The shipped EDS of the CiA 401 analogue I/O module."""
+    return eds_path('smc_io401.eds')
+
+
+def with_canopen_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
+    """``config/canopen.yaml`` defaults under ``params`` (the given values win)."""
+    merged = load_params(('canopen',))
+    merged.update(params)
+    return merged
+
+
+def _parse_objects(params: Mapping[str, Any], key: str) -> list[tuple[int, int]]:
+    value = params.get(key)
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"parameter '{key}' = {value!r}: must be a list of 'index:subindex'")
+    out = []
+    for item in value:
+        try:
+            index_text, sub_text = str(item).split(':')
+            entry = (int(index_text, 16), int(sub_text, 16))
+        except ValueError as exc:
+            raise ConfigError(
+                f"parameter '{key}' entry {item!r}: must be 'index:subindex' in hex, e.g. '6040:00'"
+            ) from exc
+        if entry not in DRIVE_OBJECT_BYTES:
+            known = sorted(f'{i:04X}:{s:02X}' for i, s in DRIVE_OBJECT_BYTES)
+            raise ConfigError(f"parameter '{key}' entry {item!r}: not PDO-mappable, use {known}")
+        out.append(entry)
+    return out
+
+
+@dataclass(frozen=True)
+class IoPdo:
+    """One analogue PDO of an I/O node: its number (1..4), COB-ID and the limbs it carries."""
+
+    node_id: int
+    number: int
+    cob_id: int
+    channels: tuple[int, ...]  # 1-based channels on the node
+    limbs: tuple[int, ...]  # 0-based limb indices, same order
+
+
+class CanopenLayout:
+    """Validated CANopen configuration (see ``config/canopen.yaml`` for every key).
+
+    Attributes
+    ----------
+    drive_ids : ndarray of int, shape (6,)
+        Node ID of each limb's CiA 402 drive.
+    io_ids : ndarray of int, shape (6,)
+        Node ID of the I/O module of each limb; ``io_channel`` its 1-based channel.
+    amps_per_unit : float
+        Motor current per unit of target torque 0x6071 (rated current / 1000), A.
+    metres_per_count : float
+        Ball-screw travel per encoder count (position actual 0x6064), from the limb's
+        ``plant.ball_screw`` and ``sensors.encoder_counts_per_rev`` (the rig's mechanics).
+    load : CycleLoad
+        Bus time of one loop cycle.
+    """
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        p = params
+        self.rate_hz = require_float(p, 'rate_hz', min_value=1.0)
+        interface = require_str(p, PREFIX + 'bus.interface')
+        self.interface = self._check_interface(interface)
+        self.channel = require_str(p, PREFIX + 'bus.channel')
+        bitrate = require_float(p, PREFIX + 'bus.bitrate', min_value=10_000, max_value=1_000_000)
+        fd = require_bool(p, PREFIX + 'bus.fd')
+        data_bitrate = require_float(
+            p, PREFIX + 'bus.data_bitrate', min_value=bitrate, max_value=12_000_000
+        )
+        self.timing = BusTiming(bitrate, fd, data_bitrate if fd else bitrate)
+        self.max_utilisation = require_float(
+            p, PREFIX + 'bus.max_utilisation', min_value=0.05, max_value=1.0
+        )
+        self.udp_port = require_int(
+            p, PREFIX + 'bus.udp_port', 43113, min_value=1024, max_value=65535
+        )
+        self.udp_hop_limit = require_int(
+            p, PREFIX + 'bus.udp_hop_limit', 0, min_value=0, max_value=1
+        )
+
+        self.drive_ids = self._node_ids(p, PREFIX + 'drives.node_ids')
+        if len(set(self.drive_ids.tolist())) != N_LIMBS:
+            raise ConfigError(
+                f"parameter '{PREFIX}drives.node_ids' = {self.drive_ids.tolist()}: node IDs "
+                f'overlap ({_duplicates(self.drive_ids)} used twice); each drive needs its own'
+            )
+        self.io_ids = self._node_ids(p, PREFIX + 'io.node_ids')
+        shared = sorted(set(self.drive_ids.tolist()) & set(self.io_ids.tolist()))
+        if shared:
+            raise ConfigError(
+                f"parameter '{PREFIX}io.node_ids' = {self.io_ids.tolist()}: node ID(s) {shared} "
+                f"overlap '{PREFIX}drives.node_ids' = {self.drive_ids.tolist()}"
+            )
+        self.io_channel = np.zeros(N_LIMBS, dtype=int)
+        for node in sorted(set(self.io_ids.tolist())):
+            limbs = np.flatnonzero(self.io_ids == node)
+            if limbs.size > IO_CHANNELS:
+                raise ConfigError(
+                    f"parameter '{PREFIX}io.node_ids': node {node} serves {limbs.size} limbs, "
+                    f'its module has {IO_CHANNELS} channels'
+                )
+            self.io_channel[limbs] = np.arange(1, limbs.size + 1)
+
+        rated = require_float(
+            p, PREFIX + 'drives.rated_current_a', min_value=0.001, max_value=4_294_967.0
+        )
+        self.rated_current_ma = int(round(rated * 1000.0))
+        self.amps_per_unit = self.rated_current_ma / 1000.0 / 1000.0
+        self.max_torque_permille = require_int(
+            p, PREFIX + 'drives.max_torque_permille', min_value=1, max_value=32767
+        )
+        self.volts_per_count = require_float(
+            p, PREFIX + 'io.voltage_v_per_count', min_value=0.0, min_inclusive=False
+        )
+        self.tip_m_per_count = require_float(
+            p, PREFIX + 'io.tip_m_per_count', min_value=0.0, min_inclusive=False
+        )
+        self.metres_per_count = BallScrewParams.from_params(p).encoder_resolution_m
+
+        self.drive_rx = _parse_objects(p, PREFIX + 'pdo.drive_rx')
+        self.drive_tx = _parse_objects(p, PREFIX + 'pdo.drive_tx')
+        for key, objects, needed in (
+            ('pdo.drive_rx', self.drive_rx, (CONTROLWORD, TARGET_TORQUE)),
+            ('pdo.drive_tx', self.drive_tx, (STATUSWORD, POSITION_ACTUAL)),
+        ):
+            missing = [f'{n:04X}:00' for n in needed if (n, 0) not in objects]
+            if missing:
+                raise ConfigError(
+                    f"parameter '{PREFIX}{key}' = {p[PREFIX + key]!r}: must map {missing}"
+                )
+        self.configure_via_sdo = require_bool(p, PREFIX + 'pdo.configure_via_sdo')
+        self.transmission_type = require_int(
+            p, PREFIX + 'pdo.transmission_type', min_value=1, max_value=240
+        )
+        self.sync_producer = require_str(p, PREFIX + 'sync.producer', choices=('backend', 'timer'))
+        self.pdo_timeout_s = require_float(
+            p, PREFIX + 'sync.pdo_timeout_s', min_value=0.0, min_inclusive=False
+        )
+        self.heartbeat_period_s = require_float(
+            p, PREFIX + 'heartbeat.producer_period_s', min_value=0.001, max_value=65.535
+        )
+        self.heartbeat_timeout_s = require_float(
+            p, PREFIX + 'heartbeat.consumer_timeout_s', min_value=self.heartbeat_period_s,
+            min_inclusive=False,
+        )  # fmt: skip
+        self.sdo_timeout_s = require_float(
+            p, PREFIX + 'timeouts.sdo_s', min_value=0.0, min_inclusive=False
+        )
+        self.boot_timeout_s = require_float(
+            p, PREFIX + 'timeouts.boot_s', min_value=0.0, min_inclusive=False
+        )
+        self.enable_timeout_s = require_float(
+            p, PREFIX + 'timeouts.enable_s', min_value=0.0, min_inclusive=False
+        )
+        self.fault_reset_in_hold = require_bool(p, PREFIX + 'recovery.fault_reset_in_hold')
+        self.simulator_in_process = require_bool(p, PREFIX + 'simulator.in_process')
+        if self.simulator_in_process and self.interface != 'virtual':
+            raise ConfigError(
+                f"parameter '{PREFIX}simulator.in_process' = true needs "
+                f"'{PREFIX}bus.interface' = 'virtual' (got {self.interface!r}); run "
+                '`python -m smc_stewart.hardware.drive_simulator` for other buses'
+            )
+
+        self.io_rx = self._io_pdos(ANALOGUE_OUTPUT_32, RPDO_COB_BASE)
+        self.io_tx = self._io_pdos(ANALOGUE_INPUT_32, TPDO_COB_BASE)
+        self.load = self._check_load()
+
+    # ---- validation helpers ------------------------------------------------------------
+
+    @staticmethod
+    def _check_interface(interface: str) -> str:
+        import can
+
+        valid = sorted(can.interfaces.VALID_INTERFACES)
+        if interface not in valid:
+            raise ConfigError(
+                f"parameter '{PREFIX}bus.interface' = {interface!r}: unknown python-can "
+                f'interface, use one of {valid}'
+            )
+        return interface
+
+    @staticmethod
+    def _node_ids(params: Mapping[str, Any], key: str) -> np.ndarray:
+        ids = require_array(params, key, shape=(N_LIMBS,), min_value=1, max_value=127)
+        if not np.all(ids == np.round(ids)):
+            raise ConfigError(f"parameter '{key}' = {ids.tolist()}: node IDs must be integers")
+        return ids.astype(int)
+
+    def _io_pdos(self, index: int, cob_base: tuple[int, ...]) -> list[IoPdo]:
+        per_pdo = self.timing.max_data // CHANNEL_BYTES
+        pdos = []
+        for node in sorted(set(self.io_ids.tolist())):
+            limbs = [int(i) for i in np.flatnonzero(self.io_ids == node)]
+            groups = [limbs[k : k + per_pdo] for k in range(0, len(limbs), per_pdo)]
+            if len(groups) > MAX_PDOS:
+                raise ConfigError(
+                    f"parameter '{PREFIX}io.node_ids': node {node} needs {len(groups)} PDOs "
+                    f'each way on {self.timing.describe()} (max {MAX_PDOS})'
+                )
+            for number, group in enumerate(groups, start=1):
+                pdos.append(
+                    IoPdo(
+                        node_id=node,
+                        number=number,
+                        cob_id=cob_base[number - 1] + node,
+                        channels=tuple(int(self.io_channel[i]) for i in group),
+                        limbs=tuple(group),
+                    )
+                )
+        return pdos
+
+    def pdo_bytes(self) -> list[int]:
+        """Data bytes of every PDO frame of one cycle (SYNC excluded)."""
+        rx = sum(DRIVE_OBJECT_BYTES[o] for o in self.drive_rx)
+        tx = sum(DRIVE_OBJECT_BYTES[o] for o in self.drive_tx)
+        sizes = [rx, tx] * N_LIMBS
+        sizes += [CHANNEL_BYTES * len(pdo.channels) for pdo in (*self.io_rx, *self.io_tx)]
+        return sizes
+
+    def _check_load(self) -> CycleLoad:
+        sizes = self.pdo_bytes()
+        try:
+            load = cycle_load(sizes, self.timing, self.max_utilisation)
+        except ValueError as exc:
+            raise ConfigError(f"parameter '{PREFIX}pdo.drive_rx/drive_tx': {exc}") from exc
+        if load.utilisation(self.rate_hz) > self.max_utilisation:
+            other = self._alternative_load()
+            raise ConfigError(
+                f"parameter 'rate_hz' = {self.rate_hz:g}: over the CAN bus capacity: "
+                f'{load.frames} frames per cycle take {load.cycle_time_s * 1e6:.0f} us '
+                f'(worst case) on {self.timing.describe()}, '
+                f'{100 * load.utilisation(self.rate_hz):.0f} % of the bus '
+                f"(limit '{PREFIX}bus.max_utilisation' = {self.max_utilisation:g}); "
+                f'the highest rate it supports is {load.max_rate_hz:.0f} Hz'
+                + (
+                    f'; {other.timing.describe()} supports up to {other.max_rate_hz:.0f} Hz '
+                    'with the same nodes'
+                    if other is not None
+                    else ''
+                )
+            )
+        return load
+
+    def _alternative_load(self) -> CycleLoad | None:
+        """The same network on the other bus kind (CAN FD 1/8 Mbit/s, or classic 1 Mbit/s)."""
+        if self.timing.fd:
+            timing = BusTiming(1_000_000.0, False, 1_000_000.0)
+        else:
+            timing = BusTiming(self.timing.bitrate, True, 8_000_000.0)
+        per_pdo = timing.max_data // CHANNEL_BYTES
+        rx = sum(DRIVE_OBJECT_BYTES[o] for o in self.drive_rx)
+        tx = sum(DRIVE_OBJECT_BYTES[o] for o in self.drive_tx)
+        sizes = [rx, tx] * N_LIMBS
+        for node in set(self.io_ids.tolist()):
+            n = int(np.sum(self.io_ids == node))
+            full, rest = divmod(n, per_pdo)
+            sizes += [CHANNEL_BYTES * per_pdo] * (2 * full) + (
+                [CHANNEL_BYTES * rest] * 2 if rest else []
+            )
+        try:
+            return cycle_load(sizes, timing, self.max_utilisation)
+        except ValueError:
+            return None
+
+    # ---- helpers shared by master and simulator ------------------------------------------
+
+    @property
+    def node_ids(self) -> list[int]:
+        """Every node on the bus: the drives, then the I/O modules."""
+        return [*self.drive_ids.tolist(), *sorted(set(self.io_ids.tolist()))]
+
+    def describe_node(self, node_id: int) -> str:
+        """'drive of limb 3 (node 3)' / 'I/O module of limbs 1-6 (node 16)'."""
+        if node_id in self.drive_ids:
+            limb = int(np.flatnonzero(self.drive_ids == node_id)[0]) + 1
+            return f'drive of limb {limb} (node {node_id})'
+        limbs = (np.flatnonzero(self.io_ids == node_id) + 1).tolist()
+        return f'I/O module of limb(s) {limbs} (node {node_id})'
+
+    def current_to_units(self, current_a: np.ndarray) -> np.ndarray:
+        """Motor current (A) to target torque 0x6071 (INT16, 1/1000 of rated), saturated."""
+        units = np.round(np.asarray(current_a, float) / self.amps_per_unit)
+        return np.clip(units, -32768, 32767).astype(int)
+
+    def units_to_current(self, units: np.ndarray) -> np.ndarray:
+        return np.asarray(units, float) * self.amps_per_unit
+
+    def voltage_to_counts(self, voltage_v: np.ndarray) -> np.ndarray:
+        """Piezo voltage (V) to analogue output 0x6412 counts (INT32), saturated."""
+        counts = np.round(np.asarray(voltage_v, float) / self.volts_per_count)
+        return np.clip(counts, -(2**31), 2**31 - 1).astype(np.int64)
+
+    def counts_to_voltage(self, counts: np.ndarray) -> np.ndarray:
+        return np.asarray(counts, float) * self.volts_per_count
+
+    def position_to_counts(self, position_m: np.ndarray) -> np.ndarray:
+        """Encoder position (m) to position actual 0x6064 counts (INT32)."""
+        return np.round(np.asarray(position_m, float) / self.metres_per_count).astype(np.int64)
+
+    def counts_to_position(self, counts: np.ndarray) -> np.ndarray:
+        return np.asarray(counts, float) * self.metres_per_count
+
+    def tip_to_counts(self, tip_m: np.ndarray) -> np.ndarray:
+        """Tip position (m) to analogue input 0x6402 counts (INT32), saturated."""
+        counts = np.round(np.asarray(tip_m, float) / self.tip_m_per_count)
+        return np.clip(counts, -(2**31), 2**31 - 1).astype(np.int64)
+
+    def counts_to_tip(self, counts: np.ndarray) -> np.ndarray:
+        return np.asarray(counts, float) * self.tip_m_per_count
+
+
+def bus_kwargs(layout: CanopenLayout) -> dict[str, Any]:
+    """python-can ``Bus`` keyword arguments for the configured interface."""
+    kwargs: dict[str, Any] = {'interface': layout.interface, 'channel': layout.channel}
+    if layout.interface == 'virtual':
+        return kwargs
+    if layout.interface == 'udp_multicast':
+        # Host-local only: TTL / hop limit 0 or 1 (canopen.bus.udp_hop_limit).
+        return {
+            **kwargs,
+            'hop_limit': layout.udp_hop_limit,
+            'port': layout.udp_port,
+            'fd': layout.timing.fd,
+        }
+    kwargs['bitrate'] = int(layout.timing.bitrate)
+    if layout.timing.fd:
+        kwargs.update(fd=True, data_bitrate=int(layout.timing.data_bitrate))
+    return kwargs
+
+
+def make_network(layout: CanopenLayout):
+    """A connected ``canopen.Network`` (CAN FD frames when the bus is FD)."""
+    import can
+    import canopen
+
+    class _Network(canopen.Network):
+        def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+            if not self.bus:
+                raise RuntimeError('Not connected to CAN bus')
+            data = bytes(data)
+            fd = layout.timing.fd and not remote
+            msg = can.Message(
+                is_extended_id=can_id > 0x7FF,
+                arbitration_id=can_id,
+                data=data,
+                is_remote_frame=remote,
+                is_fd=fd,
+                bitrate_switch=fd,
+            )
+            with self.send_lock:
+                self.bus.send(msg)
+            self.check()
+
+    if layout.timing.fd:
+        logging.getLogger('canopen.pdo.base').addFilter(_fd_pdo_filter)
+    network = _Network()
+    network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+    try:
+        network.connect(**bus_kwargs(layout))
+    except (OSError, ValueError, ImportError, can.CanError) as exc:
+        raise ConfigError(
+            f"parameter '{PREFIX}bus.interface' = {layout.interface!r}, channel "
+            f'{layout.channel!r}: cannot open the CAN bus ({exc})'
+        ) from exc
+    return network
+
+
+def _fd_pdo_filter(record: logging.LogRecord) -> bool:
+    """Drop canopen's classic-CAN size warning for PDOs of up to 64 bytes (CAN FD)."""
+    if record.msg == 'Max size of PDO exceeded (%d > 64)':
+        return record.args[0] > 8 * 64
+    return True
+
+
+def _duplicates(ids: np.ndarray) -> list[int]:
+    values, counts = np.unique(ids, return_counts=True)
+    return values[counts > 1].tolist()
