@@ -8,3 +8,6 @@
     mode: dual_stage
     diagnostics_period_s: 1.0         # /diagnostics publishing period (s, wall clock)
     reference_timeout_s: 0.05         # real time: warn when the newest reference is older (s)
+    # Real time: a state sample older than this many periods on arrival is dropped (the
+    # process fell behind; a command for it would act on the past). Lockstep never drops.
+    stale_sample_periods: 2

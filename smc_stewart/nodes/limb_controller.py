@@ -54,6 +54,7 @@ def _validate(params: dict) -> None:
     rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
     require_float(params, 'diagnostics_period_s', min_value=0.01)
     require_float(params, 'reference_timeout_s', min_value=0.0)
+    require_int(params, 'stale_sample_periods', min_value=1)
     # Refuse gains that are unstable at this rate (UnstableGains names the loop).
     del mode  # every mode shares the same designed loops
     check_stable(params, rate_hz)
@@ -76,6 +77,10 @@ class LimbControllerNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._law = make_limb_controller(params, n_limbs=1, period_s=1.0 / rate_hz, mode=self.mode)
         self._reference_timeout_s = require_float(params, 'reference_timeout_s')
+        self._stale_sample_ns = int(
+            require_int(params, 'stale_sample_periods', min_value=1) * 1e9 / rate_hz
+        )
+        self._stale_samples = 0
 
         self._refs: OrderedDict[int, tuple[float, float]] = OrderedDict()
         self._latest_ref: tuple[float, float] | None = None
@@ -128,6 +133,14 @@ class LimbControllerNode(Node):
         stamp_ns = m.stamp_to_ns(msg.header.stamp)
         if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
             return  # a sample that is not newer than the last one computed: never step twice
+        if not self._lockstep:
+            age_ns = self.get_clock().now().nanoseconds - stamp_ns
+            if age_ns > self._stale_sample_ns:
+                # Real time: a sample older than this is from a backlog (this process fell
+                # behind); computing on it would only send a command for the past. Drop it
+                # and answer the newest sample instead.
+                self._stale_samples += 1
+                return
         try:
             macro, tip = m.state_arrays(msg)
             effort = np.asarray(msg.effort, dtype=float).reshape(m.N_LIMBS, 2)
@@ -186,6 +199,7 @@ class LimbControllerNode(Node):
             'steps': self._steps,
             'restarts_after_hold': self._restarts,
             'stale_reference_ticks': self._stale_reference,
+            'stale_samples_dropped': self._stale_samples,
             'compute_p50_us': self._compute_s.percentile(50) * 1e6,
             'compute_p99_us': self._compute_s.percentile(99) * 1e6,
         }
