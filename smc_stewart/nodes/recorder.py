@@ -300,9 +300,14 @@ def run_recorder(
         overrides.append(Parameter('topics', Parameter.Type.STRING_ARRAY, list(topics)))
     for name, value in (extra or {}).items():
         overrides.append(Parameter(name, value=value))
+    return _run(lambda: RecorderNode(overrides, params_files), duration_s)
+
+
+def _run(make_node, duration_s: float | None = None) -> int:
+    """Spin a recorder until Ctrl-C / SIGTERM (or ``duration_s``), close the bag, exit code."""
     node = None
     try:
-        node = RecorderNode(overrides, params_files)
+        node = make_node()
         deadline = None if duration_s is None else time.monotonic() + duration_s
         while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -334,25 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv,
     )
     rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
-    except (BagError, ConfigError) as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if node is not None and node.failed else 0
+    return _run(RecorderNode)
 
 
 if __name__ == '__main__':
