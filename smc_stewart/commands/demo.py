@@ -7,8 +7,6 @@ import json
 import sys
 from pathlib import Path
 
-from smc_stewart.commands.graph import MODES
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -24,7 +22,9 @@ def register(subparsers) -> None:
         '--params', action='append', default=[], metavar='FILE',
         help='ROS 2 parameter YAML overriding the defaults (repeatable)',
     )  # fmt: skip
-    p.add_argument('--mode', choices=MODES, help='limb controller mode (default dual_stage)')
+    from smc_stewart.core.dual_stage import MODE_NAMES
+
+    p.add_argument('--mode', choices=MODE_NAMES, help='limb controller mode (default dual_stage)')
     p.add_argument('--composed', action='store_true', help='all nodes in one process')
     p.add_argument('--no-plot', action='store_true', help='skip the PNG')
     p.add_argument('--json', action='store_true', help='print metrics.json on stdout')

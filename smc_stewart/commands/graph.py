@@ -8,8 +8,6 @@ import sys
 import time
 from pathlib import Path
 
-MODES = ('dual_stage', 'single_stage', 'pid', 'smc_dob_dual', 'smc_dob_single', 'pid_dual',
-         'pid_single')  # fmt: skip
 STATUS_PERIOD_S = 2.0  # seconds between status lines of `launch`
 
 
@@ -41,13 +39,15 @@ def register(subparsers) -> None:
 
 
 def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+    from smc_stewart.core.dual_stage import MODE_NAMES
+
     parser.add_argument('--composed', action='store_true', help='all nodes in one process')
     parser.add_argument(
         '--params', action='append', default=[], metavar='FILE',
         help='ROS 2 parameter YAML overriding the defaults (repeatable)',
     )  # fmt: skip
     parser.add_argument('--backend', choices=('sim', 'canopen'), help='bridge back-end')
-    parser.add_argument('--mode', choices=MODES, help='limb controller mode')
+    parser.add_argument('--mode', choices=MODE_NAMES, help='limb controller mode')
     parser.add_argument(
         '--lockstep', action='store_true',
         help='simulated time owned by the bridge (/clock, use_sim_time)',

@@ -52,6 +52,7 @@ from smc_stewart.core.smc import DiscreteSmc, SmcGains
 __all__ = [
     'MODES',
     'MODE_ALIASES',
+    'MODE_NAMES',
     'LimbControlConfig',
     'DualStageController',
     'PiezoController',
@@ -61,6 +62,8 @@ __all__ = [
 
 MODES = ('smc_dob_dual', 'smc_dob_single', 'pid_dual', 'pid_single')
 MODE_ALIASES = {'dual_stage': 'smc_dob_dual', 'single_stage': 'smc_dob_single', 'pid': 'pid_dual'}
+# Every name make_limb_controller accepts: the aliases and the modes.
+MODE_NAMES = (*MODE_ALIASES, *MODES)
 
 
 @dataclass(frozen=True)

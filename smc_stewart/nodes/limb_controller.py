@@ -27,22 +27,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from smc_stewart.core.dual_stage import make_limb_controller
+from smc_stewart.core.dual_stage import MODE_NAMES, make_limb_controller
 from smc_stewart.core.loop_timing import SampleWindow
 from smc_stewart.core.params import require_float, require_int, require_str
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'controller')
-MODES = (
-    'dual_stage',
-    'single_stage',
-    'pid',
-    'smc_dob_dual',
-    'smc_dob_single',
-    'pid_dual',
-    'pid_single',
-)
 REFERENCE_BUFFER = 64  # references kept by stamp (lockstep look-up)
 
 
@@ -50,7 +41,7 @@ def _validate(params: dict) -> None:
     from smc_stewart.core.design import check_stable
 
     require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
-    mode = require_str(params, 'mode', choices=MODES)
+    mode = require_str(params, 'mode', choices=MODE_NAMES)
     rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
     require_float(params, 'diagnostics_period_s', min_value=0.01)
     require_float(params, 'reference_timeout_s', min_value=0.0)
@@ -72,7 +63,7 @@ class LimbControllerNode(Node):
             params['limb'] = int(self.get_parameter('limb').value)
         self.limb = require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
         self.index = self.limb - 1
-        self.mode = require_str(params, 'mode', choices=MODES)
+        self.mode = require_str(params, 'mode', choices=MODE_NAMES)
         rate_hz = require_float(params, 'rate_hz')
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._law = make_limb_controller(params, n_limbs=1, period_s=1.0 / rate_hz, mode=self.mode)
