@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from smc_stewart.commands.graph import add_graph_arguments
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -17,15 +19,8 @@ def register(subparsers) -> None:
         'table and write DIR/metrics.json and DIR/tracking.png.',
     )
     p.add_argument('--out', type=Path, default=Path('demo_out'), metavar='DIR')
-    p.add_argument('--backend', choices=('sim', 'canopen'), default='sim')
-    p.add_argument(
-        '--params', action='append', default=[], metavar='FILE',
-        help='ROS 2 parameter YAML overriding the defaults (repeatable)',
-    )  # fmt: skip
-    from smc_stewart.core.dual_stage import MODE_NAMES
-
-    p.add_argument('--mode', choices=MODE_NAMES, help='limb controller mode (default dual_stage)')
-    p.add_argument('--composed', action='store_true', help='all nodes in one process')
+    add_graph_arguments(p, lockstep_option=False)  # the demo always runs in lockstep
+    p.set_defaults(backend='sim')
     p.add_argument('--no-plot', action='store_true', help='skip the PNG')
     p.add_argument('--json', action='store_true', help='print metrics.json on stdout')
     p.set_defaults(func=run)

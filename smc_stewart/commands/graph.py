@@ -38,7 +38,8 @@ def register(subparsers) -> None:
     sp.set_defaults(func=lambda args: send_pose.send(args, _ros_args(args)))
 
 
-def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+def add_graph_arguments(parser: argparse.ArgumentParser, lockstep_option: bool = True) -> None:
+    """Options shared by the verbs that start the graph (launch, demo)."""
     from smc_stewart.core.dual_stage import MODE_NAMES
 
     parser.add_argument('--composed', action='store_true', help='all nodes in one process')
@@ -48,10 +49,11 @@ def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument('--backend', choices=('sim', 'canopen'), help='bridge back-end')
     parser.add_argument('--mode', choices=MODE_NAMES, help='limb controller mode')
-    parser.add_argument(
-        '--lockstep', action='store_true',
-        help='simulated time owned by the bridge (/clock, use_sim_time)',
-    )  # fmt: skip
+    if lockstep_option:
+        parser.add_argument(
+            '--lockstep', action='store_true',
+            help='simulated time owned by the bridge (/clock, use_sim_time)',
+        )  # fmt: skip
 
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
