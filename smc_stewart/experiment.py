@@ -151,9 +151,16 @@ class _Driver:
         self.newest_ns: dict[str, int] = {}
         from sensor_msgs.msg import JointState
 
-        for topic in [m.LIMBS_REFERENCE, *(m.command_topic(i) for i in range(1, m.N_LIMBS + 1))]:
+        per_tick = [
+            (JointState, m.LIMBS_REFERENCE),
+            *((JointState, m.command_topic(i)) for i in range(1, m.N_LIMBS + 1)),
+            # The bridge publishes the measured and (simulation) true pose last in its tick.
+            (PoseStamped, m.POSE_MEASURED),
+            (PoseStamped, m.POSE_TRUE),
+        ]
+        for msg_type, topic in per_tick:
             self.node.create_subscription(
-                JointState, topic, lambda msg, t=topic: self._on_tick_msg(t, msg), m.CONTROL_QOS
+                msg_type, topic, lambda msg, t=topic: self._on_tick_msg(t, msg), m.CONTROL_QOS
             )
         self.setpoints = self.node.create_publisher(PoseStamped, m.POSE_SETPOINT, m.SETPOINT_QOS)
         self.start_client = self.node.create_client(Trigger, m.START_SERVICE)
@@ -168,12 +175,22 @@ class _Driver:
         self.newest_ns[topic] = max(stamp, self.newest_ns.get(topic, -1))
 
     def last_tick_complete(self, end_ns: int, period_ns: int) -> bool:
-        """The commands of the last tick and the reference after it have been published."""
+        """Every per-tick message of the last tick has been published and seen here.
+
+        The commands and poses of the last tick, and the reference after it: only then is
+        the bag the same on every run (stopping the graph earlier loses whichever of them
+        was still in flight, e.g. the true pose the bridge publishes last).
+        """
         m = self.m
-        commands = all(
-            self.newest_ns.get(m.command_topic(i), -1) >= end_ns for i in range(1, m.N_LIMBS + 1)
+
+        def reached(topic: str, stamp_ns: int) -> bool:
+            return self.newest_ns.get(topic, -1) >= stamp_ns
+
+        commands = all(reached(m.command_topic(i), end_ns) for i in range(1, m.N_LIMBS + 1))
+        poses = reached(m.POSE_MEASURED, end_ns) and (
+            reached(m.POSE_TRUE, end_ns) or self.node.count_publishers(m.POSE_TRUE) == 0
         )
-        return commands and self.newest_ns.get(m.LIMBS_REFERENCE, -1) >= end_ns + period_ns
+        return commands and poses and reached(m.LIMBS_REFERENCE, end_ns + period_ns)
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s

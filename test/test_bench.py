@@ -67,3 +67,45 @@ def test_bench_rate_reports_the_contract_keys(ros_processes, tmp_path):
     assert set(result['cpu_share']) == {'bridge', 'trajectory'} | {
         f'limb_controller_{i}' for i in range(1, 7)
     }
+
+
+def test_soak_growth_is_judged_on_medians_of_the_first_and_last_quarters():
+    import os
+
+    from smc_stewart.benchmarks.soak import growth, rss_bytes
+
+    assert growth([100, 100, 100, 100, 104, 104, 104, 104]) == pytest.approx(0.04)
+    # one sample taken during a flush does not decide it
+    assert growth([100, 100, 100, 300, 100, 100, 100, 100]) == pytest.approx(0.0)
+    with pytest.raises(ValueError, match='at least 4'):
+        growth([1, 2, 3])
+    assert rss_bytes(os.getpid()) > 10_000_000  # this interpreter with numpy loaded
+    assert rss_bytes(2**22 + 12345) is None  # no such process
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_soak_samples_every_process_and_the_recorder(ros_processes, tmp_path):
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'bench', 'soak', '--minutes', '0.25', '--warmup', '5',
+        '--sample-period', '1', '--work-dir', str(tmp_path), name='bench_soak',
+    )  # fmt: skip
+    assert proc.wait(300) == 0, proc.describe()
+    result = json.loads(proc.stdout())
+    assert result == json.loads((tmp_path / 'soak.json').read_text())
+    names = {'bridge', 'trajectory', 'recorder'} | {f'limb_controller_{i}' for i in range(1, 7)}
+    assert set(result['processes']) == names
+    for name, figures in result['processes'].items():
+        assert figures['samples'] >= 10, name
+        assert 20 < figures['rss_after_warmup_mb'] < 2000, name
+        assert math.isfinite(figures['growth']), name
+    assert isinstance(result['flat'], bool)
+    assert result['bag']['messages'] > 1000 and result['bag']['bytes'] > 0
+    assert set(result['exit_codes'].values()) == {0}
+
+
+def test_bench_soak_refuses_a_non_positive_duration(capsys):
+    from smc_stewart.cli import main
+
+    assert main(['bench', 'soak', '--minutes', '0']) == 2
+    assert '--minutes must be positive' in capsys.readouterr().err

@@ -70,8 +70,11 @@ def test_force_observer_converges_to_a_step_force(params):
     res = simulate_limb(params, 'dual_stage', r, np.zeros_like(r), external_force_n=force)
     estimate = res.diagnostics['force_estimate_n'][0]
     assert estimate == pytest.approx(15.0, rel=0.1)
-    # and the macro observer sees it too (friction holds part of it)
-    assert res.diagnostics['macro_disturbance_n'][0] > 0.0
+    # and the macro observer sees it too, compared with the same run without the force: in
+    # the right direction, within the force plus what static friction can take up.
+    free = simulate_limb(params, 'dual_stage', r, np.zeros_like(r))
+    seen_n = res.diagnostics['macro_disturbance_n'][0] - free.diagnostics['macro_disturbance_n'][0]
+    assert 3.0 < seen_n < 15.0 + params['plant.friction.static_n']
 
 
 @pytest.mark.parametrize('amplitude_m', [0.5e-3, 1.0e-3, 1.5e-3], ids=['0.5mm', '1mm', '1.5mm'])
@@ -133,3 +136,24 @@ def test_restart_from_the_applied_outputs_is_bumpless(mode):
     current, voltage = law.step(np.asarray(tip), zero, macro, tip)
     assert abs(voltage[0] - held[1][0]) < 0.5  # V, out of a 0-100 V range
     assert abs(current[0] - held[0][0]) < 0.02  # A, out of a 0.3 A limit
+
+
+@pytest.mark.parametrize('mode', ['dual_stage', 'single_stage'])
+def test_the_encoder_interval_estimate_stops_the_nut_hunting_at_rest(params, mode):
+    """A held limb: raw 16.5 nm counts make the SMC + observer hunt, the estimate does not."""
+    r = np.full((1, 2000), 5e-6)
+    rest = slice(1000, None)
+
+    def at_rest(estimate):
+        res = simulate_limb(
+            {**params, 'control.macro.encoder_estimate': estimate}, mode, r, np.zeros_like(r),
+            evaluate_from_s=1.0,
+        )  # fmt: skip
+        nut_steps = np.diff(res.macro_position_m[0, rest])
+        return float(res.rms_error_m[0]), float(np.sqrt(np.mean(nut_steps**2)))
+
+    (err_interval, hunt_interval), (err_raw, hunt_raw) = at_rest('interval'), at_rest('raw')
+    assert hunt_interval < 0.25 * hunt_raw
+    if mode == 'dual_stage':
+        # The piezo loop then holds the tip at the 1 nm sensor's level; raw counts leak in.
+        assert err_interval < 1e-9 < 3.0 * err_interval < err_raw

@@ -1,4 +1,4 @@
-# Robustness preset: the true plant is 30 % off its nominal values (mass, friction, piezo
+# Robustness preset: the true plant is 30 % above its nominal values (mass, friction, piezo
 # gain) while every controller keeps the nominal design (thesis Sec. 1.4). Use 0.7 for -30 %.
 /**:
   ros__parameters:

@@ -1,4 +1,5 @@
-"""The ``bench`` verb: ``bench rate`` (real-time loop) and ``bench tracking`` (thesis table)."""
+"""The ``bench`` verb: ``bench rate`` (real-time loop), ``bench tracking`` (thesis table) and
+``bench soak`` (memory over a long real-time run)."""
 
 from __future__ import annotations
 
@@ -43,6 +44,26 @@ def register(subparsers) -> None:
     )  # fmt: skip
     tracking.set_defaults(func=run_tracking)
 
+    soak = sub.add_parser(
+        'soak',
+        help='the graph and the recorder in real time for minutes: memory of every process',
+        description='Start the graph (and the recorder) in real time, sample every '
+        "process's resident memory, and print one JSON object: per process the RSS after "
+        'the warm-up, at the end, the maximum and the growth (median of the last quarter '
+        'of samples over the first, after the warm-up; flat = every growth < 5 %%), and the '
+        'bag written. Also written to WORK_DIR/soak.json.',
+    )
+    soak.add_argument('--minutes', type=float, default=10.0, metavar='M')
+    soak.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
+    soak.add_argument('--composed', action='store_true', help='all graph nodes in one process')
+    soak.add_argument('--no-record', action='store_true', help='without the recorder')
+    soak.add_argument('--warmup', type=float, default=60.0, metavar='S',
+                      help='seconds before the growth is judged (default 60)')  # fmt: skip
+    soak.add_argument('--sample-period', type=float, default=10.0, metavar='S')
+    soak.add_argument('--params', action='append', default=[], metavar='FILE')
+    soak.add_argument('--work-dir', type=Path, help='bag, logs and soak.json')
+    soak.set_defaults(func=run_soak)
+
 
 def run_rate(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.rate import run_rate_benchmark
@@ -75,4 +96,37 @@ def run_tracking(args: argparse.Namespace) -> int:
 
     rows = run(params, groups, progress=progress)
     print(json.dumps([row.to_json() for row in rows], indent=2))
+    return 0
+
+
+def run_soak(args: argparse.Namespace) -> int:
+    from smc_stewart.benchmarks.soak import run_soak_benchmark
+
+    for name in ('minutes', 'rate', 'warmup', 'sample_period'):
+        value = getattr(args, name)
+        if not value > 0:
+            print(f'bench soak: --{name.replace("_", "-")} must be positive, got {value:g}',
+                  file=sys.stderr)  # fmt: skip
+            return 2
+    work = args.work_dir or Path(tempfile.mkdtemp(prefix='smc_stewart_bench_soak_'))
+    print(
+        f'bench soak: {args.minutes:g} min at {args.rate:g} Hz after {args.warmup:g} s of '
+        f'warm-up, bag and logs in {work}',
+        file=sys.stderr,
+    )
+
+    def progress(elapsed_s: float, total_s: float) -> None:
+        bar = '#' * int(30 * min(elapsed_s / total_s, 1.0))
+        print(f'  [{bar:<30}] {elapsed_s:6.0f} / {total_s:.0f} s', file=sys.stderr)
+
+    try:
+        result = run_soak_benchmark(
+            args.minutes, args.rate, args.composed, args.params, work,
+            warmup_s=args.warmup, sample_period_s=args.sample_period,
+            record=not args.no_record, progress=progress,
+        )  # fmt: skip
+    except RuntimeError as exc:
+        print(f'bench soak: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=2))
     return 0

@@ -36,6 +36,7 @@ import numpy as np
 
 from smc_stewart.core.ball_screw import BallScrewParams
 from smc_stewart.core.disturbance_observer import NominalModel, SmcDisturbanceObserver
+from smc_stewart.core.encoder_estimate import EncoderIntervalEstimate
 from smc_stewart.core.force_observer import ForceObserver
 from smc_stewart.core.lugre import LuGreParams
 from smc_stewart.core.params import (
@@ -106,6 +107,8 @@ class LimbControlConfig:
     single_stage_feedback: str
     single_stage_voltage_v: float
     micro_feedforward: bool
+    encoder_resolution_m: float
+    encoder_estimate: str
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> LimbControlConfig:
@@ -160,6 +163,10 @@ class LimbControlConfig:
             ),
             single_stage_voltage_v=v_single,
             micro_feedforward=require_bool(params, 'control.micro.feedforward', True),
+            encoder_resolution_m=screw.encoder_resolution_m,
+            encoder_estimate=require_str(
+                params, 'control.macro.encoder_estimate', 'interval', choices=('interval', 'raw')
+            ),
         )
 
 
@@ -238,6 +245,12 @@ class DualStageController:
             self._macro_obs = None
             self._micro_obs = None
         self._force_obs = ForceObserver(cfg.piezo, cfg.force_observer, period_s, n)
+        # Between encoder counts (SMC modes: the macro observer supplies the prediction).
+        self._encoder_estimate = (
+            EncoderIntervalEstimate(cfg.encoder_resolution_m, n)
+            if self.uses_smc and cfg.encoder_estimate == 'interval'
+            else None
+        )
         self.reset()
 
     def reset(
@@ -267,6 +280,8 @@ class DualStageController:
             if tip_position_m is None
             else np.broadcast_to(np.asarray(tip_position_m, float), (n,))
         )
+        if self._encoder_estimate is not None:
+            qm = self._encoder_estimate.reset(qm)
         y1 = qm if self.dual or cfg.single_stage_feedback != 'tip' else tip
         if self.uses_smc:
             # Output = u + compensation (+ feed-forward): start u so that the sum is the
@@ -325,11 +340,15 @@ class DualStageController:
         rd = np.asarray(reference_velocity_m_s, dtype=float)
         qm = np.asarray(macro_position_m, dtype=float)
         tip = np.asarray(tip_position_m, dtype=float)
+        applied_i = self._current_line.applied_last()
+        applied_v = self._voltage_line.applied_last()
+        if self._encoder_estimate is not None:
+            # The nut between counts: the observer's one-step prediction (4.2) kept within
+            # the count (encoder_estimate.py), in place of the raw 16.5 nm steps.
+            qm = self._encoder_estimate.update(qm, self._macro_obs.predict_position([applied_i]))
         macro_rate = self._rate(self._prev_macro, qm)
         tip_rate = self._rate(self._prev_tip, tip)
         self._prev_macro, self._prev_tip = qm, tip
-        applied_i = self._current_line.applied_last()
-        applied_v = self._voltage_line.applied_last()
         z_meas = tip - qm
         self._last_z = z_meas
         self._force_obs.update(z_meas, applied_v)

@@ -19,7 +19,9 @@ Parameters: ``output_dir`` (string), ``topics`` (string array, empty = all) and 
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -31,6 +33,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from smc_stewart.bag.errors import BagError
 from smc_stewart.bag.qos import qos_dict_from_rclpy
@@ -291,7 +294,7 @@ def run_recorder(
     extra: dict[str, Any] | None = None,
 ) -> int:
     """Record until Ctrl-C / SIGTERM (or ``duration_s`` of steady time); return an exit code."""
-    rclpy.init(args=['smc-stewart', *ros_args])
+    _init(['smc-stewart', *ros_args])
     overrides = [
         Parameter('output_dir', Parameter.Type.STRING, str(output_dir)),
         Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time),
@@ -303,14 +306,50 @@ def run_recorder(
     return _run(lambda: RecorderNode(overrides, params_files), duration_s)
 
 
+def _init(args: Sequence[str]) -> None:
+    """``rclpy.init`` without rclpy's signal handlers: :func:`_run` handles SIGINT/SIGTERM.
+
+    rclpy's handlers shut the context down at once, and the messages already queued in the
+    middleware could then no longer be taken: the end of a recording would depend on when
+    the signal came. Here the signal only ends the spin; the bag is closed after a last
+    drain with the context still valid.
+    """
+    rclpy.init(args=list(args), signal_handler_options=SignalHandlerOptions.NO)
+
+
+class _StopOnSignals:
+    """SIGINT and SIGTERM set ``stop`` (main thread only); the previous handlers come back."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopOnSignals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, lambda *_: self.stop.set())
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
 def _run(make_node, duration_s: float | None = None) -> int:
     """Spin a recorder until Ctrl-C / SIGTERM (or ``duration_s``), close the bag, exit code."""
     node = None
     try:
-        node = make_node()
-        deadline = None if duration_s is None else time.monotonic() + duration_s
-        while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
-            rclpy.spin_once(node, timeout_sec=0.1)
+        with _StopOnSignals() as signals:
+            node = make_node()
+            deadline = None if duration_s is None else time.monotonic() + duration_s
+            while (
+                rclpy.ok()
+                and not signals.stop.is_set()
+                and (deadline is None or time.monotonic() < deadline)
+            ):
+                rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -338,7 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         '-p topics:="[\'/limbs/state\']"',
         argv,
     )
-    rclpy.init(args=args)
+    _init(args)
     return _run(RecorderNode)
 
 
