@@ -30,6 +30,8 @@ from smc_stewart.core.params import (
 )
 
 NS_PER_S = 1_000_000_000
+POLL_S = 0.02  # the demo's own node looks at the graph's progress this often (wall s)
+DRAIN_MAX = 50  # callbacks served per poll at most
 RECORDER_DRAIN_S = 1.0  # wall seconds between stopping the graph and stopping the recorder
 RECORDED_TOPICS = (
     '/clock',
@@ -123,81 +125,89 @@ class _Driver:
 
     def __init__(self, ros_args: Sequence[str]) -> None:
         import rclpy
-        from diagnostic_msgs.msg import DiagnosticStatus
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         from geometry_msgs.msg import PoseStamped
-        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
-        from rosgraph_msgs.msg import Clock as ClockMsg
+        from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
 
         from smc_stewart.nodes import messages as m
+        from smc_stewart.nodes.tick_executor import TickExecutor
 
         self.rclpy, self.m = rclpy, m
         rclpy.init(args=['smc_stewart_demo', *ros_args],
                    signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
-        self.node = rclpy.create_node(
-            'smc_stewart_demo',
-            parameter_overrides=[Parameter('use_sim_time', Parameter.Type.BOOL, True)],
-        )
-        self.clock_ns = -1
+        # No use_sim_time: this node never reads the clock, and every /clock subscriber costs
+        # the bridge a send per tick.
+        self.node = rclpy.create_node('smc_stewart_demo')
+        self.executor = TickExecutor()
+        self.executor.add_node(self.node)
         self.verdicts: list[DiagnosticStatus] = []
-        self.node.create_subscription(ClockMsg, m.CLOCK, self._on_clock, m.CONTROL_QOS)
         self.node.create_subscription(
             DiagnosticStatus, m.SETPOINT_STATUS, self.verdicts.append, m.SETPOINT_QOS
         )
-        # Newest stamp seen per per-tick topic: the run is over only when the last tick's
-        # commands and the reference after it were published (then every run records the
-        # same messages).
-        self.newest_ns: dict[str, int] = {}
-        from sensor_msgs.msg import JointState
-
-        per_tick = [
-            (JointState, m.LIMBS_REFERENCE),
-            *((JointState, m.command_topic(i)) for i in range(1, m.N_LIMBS + 1)),
-            # The bridge publishes the measured and (simulation) true pose last in its tick.
-            (PoseStamped, m.POSE_MEASURED),
-            (PoseStamped, m.POSE_TRUE),
-        ]
-        for msg_type, topic in per_tick:
-            self.node.create_subscription(
-                msg_type, topic, lambda msg, t=topic: self._on_tick_msg(t, msg), m.CONTROL_QOS
-            )
+        # Progress and the end from the bridge's diagnostics (a few per second, and one at
+        # once when the lockstep end is reached), plus the newest reference stamp: no
+        # subscription to the per-tick topics, which would cost their publishers a send each.
+        self.bridge: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics, 50)
+        self.reference_ns = -1
+        newest_only = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(
+            JointState, m.LIMBS_REFERENCE, self._on_reference, newest_only
+        )
         self.setpoints = self.node.create_publisher(PoseStamped, m.POSE_SETPOINT, m.SETPOINT_QOS)
         self.start_client = self.node.create_client(Trigger, m.START_SERVICE)
         self._pose_type = PoseStamped
         self._trigger = Trigger
 
-    def _on_clock(self, msg) -> None:
-        self.clock_ns = self.m.stamp_to_ns(msg.clock)
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name == 'bridge':
+                self.bridge = {kv.key: kv.value for kv in status.values}
 
-    def _on_tick_msg(self, topic: str, msg) -> None:
-        stamp = self.m.stamp_to_ns(msg.header.stamp)
-        self.newest_ns[topic] = max(stamp, self.newest_ns.get(topic, -1))
+    def _on_reference(self, msg) -> None:
+        self.reference_ns = max(self.reference_ns, self.m.stamp_to_ns(msg.header.stamp))
+
+    @property
+    def sim_s(self) -> float:
+        """Simulated time the bridge last reported (s)."""
+        try:
+            return float(self.bridge.get('sim_time_s', 0.0))
+        except ValueError:
+            return 0.0
+
+    @property
+    def bridge_finished(self) -> bool:
+        """The bridge reached ``lockstep.end_s`` and had every command of the last tick."""
+        return self.bridge.get('lockstep_finished') == 'True'
 
     def last_tick_complete(self, end_ns: int, period_ns: int) -> bool:
-        """Every per-tick message of the last tick has been published and seen here.
+        """Every per-tick message of the last tick has been published.
 
-        The commands and poses of the last tick, and the reference after it: only then is
-        the bag the same on every run (stopping the graph earlier loses whichever of them
-        was still in flight, e.g. the true pose the bridge publishes last).
+        The bridge reports the end only once the six commands of the last tick are in (its
+        state and poses were published before them); the trajectory's reference after the
+        last tick is seen here. Only then is the bag the same on every run: stopping the
+        graph earlier loses whichever message was still to be published.
         """
-        m = self.m
-
-        def reached(topic: str, stamp_ns: int) -> bool:
-            return self.newest_ns.get(topic, -1) >= stamp_ns
-
-        commands = all(reached(m.command_topic(i), end_ns) for i in range(1, m.N_LIMBS + 1))
-        poses = reached(m.POSE_MEASURED, end_ns) and (
-            reached(m.POSE_TRUE, end_ns) or self.node.count_publishers(m.POSE_TRUE) == 0
-        )
-        return commands and poses and reached(m.LIMBS_REFERENCE, end_ns + period_ns)
+        return self.bridge_finished and self.reference_ns >= end_ns + period_ns
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Poll ``predicate`` every :data:`POLL_S`, taking what arrived in between.
+
+        The per-tick topics are followed on depth-1 queues (only the newest stamp matters):
+        this node wakes 1/POLL_S times a second, not once per message, and leaves the CPU to
+        the graph.
+        """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if predicate():
                 return True
-            self.rclpy.spin_once(self.node, timeout_sec=0.02)
+            time.sleep(POLL_S)
+            for _ in range(DRAIN_MAX):
+                if not self.executor.spin_once(timeout_sec=0.0):
+                    break
         return predicate()
 
     def recorder_ready(self, topics: Sequence[str]) -> bool:
@@ -214,6 +224,7 @@ class _Driver:
             and self.node.count_subscribers(self.m.LIMBS_STATE) >= 7  # 6 controllers + recorder
             and self.node.count_subscribers(self.m.LIMBS_REFERENCE) >= 7
             and self.node.count_subscribers(self.m.CLOCK) >= 2  # trajectory + recorder
+            and self.node.count_publishers(self.m.DIAGNOSTICS) >= 1
         )
 
     def schedule(self, start_s: float, position_m: np.ndarray) -> None:
@@ -231,6 +242,7 @@ class _Driver:
         return '' if result.success else result.message
 
     def close(self) -> None:
+        self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown()
 
@@ -343,14 +355,14 @@ def run_demo(
             now = time.monotonic()
             if now - last_print > 0.5:
                 last_print = now
-                progress.show(max(driver.clock_ns, 0) / NS_PER_S)
+                progress.show(driver.sim_s)
             exited = graph.exited()
             if exited:
                 raise RuntimeError(f'graph process(es) exited during the run: {exited}')
-            return driver.clock_ns >= end_ns
+            return driver.bridge_finished
 
         finished = driver.spin_until(done, scenario.run_timeout_s)
-        progress.show(max(driver.clock_ns, 0) / NS_PER_S)
+        progress.show(driver.sim_s)
         progress.close()
         if not finished:
             raise RuntimeError(f'scenario not finished within {scenario.run_timeout_s:g} s wall')

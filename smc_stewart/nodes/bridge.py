@@ -188,6 +188,7 @@ class BridgeNode(Node):
                 self._finished = True
                 self._backend.hold()
                 self.get_logger().info(f'lockstep end reached at tick {self._tick}: clock stopped')
+                self._publish_diagnostics()  # at once: the end is what a lockstep run waits for
             return
         now = time.monotonic()
         self._period.tick(now)
@@ -383,6 +384,8 @@ class BridgeNode(Node):
             'holds': wd.hold_count,
             'rejected_commands': self._unknown_stamp,
             'lockstep_timeouts': self._lockstep_timeouts,
+            # lockstep.end_s reached, with the six commands of the last tick (or a timeout)
+            'lockstep_finished': self._finished,
             'fk_failures': self._fk_failures,
             'pose_position_m': self._pose.position_m.tolist(),
             **self._backend.diagnostics(),

@@ -10,6 +10,7 @@ a double; core validators do the type checks and name key and value.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Iterable, Sequence
 
@@ -61,6 +62,23 @@ def declare_params(
     return params
 
 
+EXECUTOR_ENV = 'SMC_STEWART_EXECUTOR'
+EXECUTORS = ('tick', 'single_threaded')
+
+
+def make_executor():
+    """The executor of every node process: :class:`TickExecutor` unless the environment says
+    ``SMC_STEWART_EXECUTOR=single_threaded`` (rclpy's own, for comparison)."""
+    choice = os.environ.get(EXECUTOR_ENV, 'tick') or 'tick'
+    if choice not in EXECUTORS:
+        raise ConfigError(f'{EXECUTOR_ENV}={choice!r}: expected one of {EXECUTORS}')
+    if choice == 'single_threaded':
+        return SingleThreadedExecutor()
+    from smc_stewart.nodes.tick_executor import TickExecutor
+
+    return TickExecutor()
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     argv: Sequence[str] | None = None,
@@ -74,9 +92,10 @@ def run_nodes(
     """
     rclpy.init(args=list(sys.argv if argv is None else argv))  # argv[0] is the program
     nodes: list[Node] = []
-    executor = SingleThreadedExecutor()
+    executor = None
     code = 0
     try:
+        executor = make_executor()
         for factory in factories:
             node = factory()
             nodes.append(node)
@@ -95,9 +114,11 @@ def run_nodes(
         if on_shutdown is not None:
             on_shutdown(nodes)
         for node in nodes:
-            executor.remove_node(node)
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return code
 

@@ -42,6 +42,7 @@ from smc_stewart.bag.writer import BagWriter, WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
 from smc_stewart.nodes.common import parse_node_args
+from smc_stewart.nodes.tick_executor import TickExecutor
 
 __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
 
@@ -340,16 +341,18 @@ class _StopOnSignals:
 def _run(make_node, duration_s: float | None = None) -> int:
     """Spin a recorder until Ctrl-C / SIGTERM (or ``duration_s``), close the bag, exit code."""
     node = None
+    executor = TickExecutor()
     try:
         with _StopOnSignals() as signals:
             node = make_node()
+            executor.add_node(node)
             deadline = None if duration_s is None else time.monotonic() + duration_s
             while (
                 rclpy.ok()
                 and not signals.stop.is_set()
                 and (deadline is None or time.monotonic() < deadline)
             ):
-                rclpy.spin_once(node, timeout_sec=0.1)
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -361,8 +364,10 @@ def _run(make_node, duration_s: float | None = None) -> int:
         return 1
     finally:
         if node is not None:
+            executor.remove_node(node)
             node.close()
             node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
     return 1 if node is not None and node.failed else 0
 

@@ -1,0 +1,112 @@
+"""The lean executor of the node processes (nodes.tick_executor), in one process over DDS."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def rclpy_context():
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+def _spin_until(executor, predicate, timeout_s=10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not predicate():
+        executor.spin_once()
+    return predicate()
+
+
+def test_subscriptions_timers_and_services_are_all_served(rclpy_context):
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from smc_stewart.nodes.tick_executor import TickExecutor
+
+    rclpy = rclpy_context
+    server = rclpy.create_node('tick_executor_server')
+    caller = rclpy.create_node('tick_executor_caller')
+    received, ticks, calls = [], [], []
+    server.create_subscription(JointState, '/tick_test', received.append, 10)
+
+    def answer(request, response):
+        calls.append(1)
+        response.success, response.message = True, 'served'
+        return response
+
+    server.create_service(Trigger, '/tick_test_srv', answer)
+    server.create_timer(0.01, lambda: ticks.append(time.monotonic()))
+    publisher = caller.create_publisher(JointState, '/tick_test', 10)
+    client = caller.create_client(Trigger, '/tick_test_srv')
+    executor = TickExecutor(housekeeping_period_s=0.005)
+    for node in (server, caller):
+        executor.add_node(node)
+    try:
+        assert _spin_until(executor, lambda: publisher.get_subscription_count() == 1)
+        assert _spin_until(executor, client.service_is_ready)
+        for k in range(50):
+            msg = JointState()
+            msg.position = [float(k)]
+            publisher.publish(msg)
+            executor.spin_once()
+        assert _spin_until(executor, lambda: len(received) == 50)
+        assert [m.position[0] for m in received] == [float(k) for k in range(50)]  # in order
+        future = client.call_async(Trigger.Request())
+        assert _spin_until(executor, future.done)
+        assert future.result().message == 'served' and calls == [1]
+        # A 100 Hz timer fires at its rate, never twice for one period.
+        ticks.clear()
+        start = time.monotonic()
+        _spin_until(executor, lambda: False, timeout_s=0.5)
+        elapsed = time.monotonic() - start
+        assert 0 < len(ticks) <= int(elapsed / 0.01) + 1
+    finally:
+        executor.shutdown()
+        server.destroy_node()
+        caller.destroy_node()
+
+
+def test_spin_returns_when_the_context_is_shut_down(rclpy_context):
+    import threading
+
+    from smc_stewart.nodes.tick_executor import TickExecutor
+
+    rclpy = rclpy_context
+    node = rclpy.create_node('tick_executor_stop')
+    node.create_timer(0.001, lambda: None)
+    executor = TickExecutor()
+    executor.add_node(node)
+    stopper = threading.Timer(0.3, rclpy.shutdown)
+    stopper.start()
+    start = time.monotonic()
+    executor.spin()  # returns, no exception
+    assert time.monotonic() - start < 5.0
+    stopper.join()
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_the_executor_choice_is_checked():
+    import os
+
+    from smc_stewart.core.params import ConfigError
+    from smc_stewart.nodes.common import EXECUTOR_ENV, make_executor
+
+    old = os.environ.get(EXECUTOR_ENV)
+    os.environ[EXECUTOR_ENV] = 'events'
+    try:
+        with pytest.raises(ConfigError, match="SMC_STEWART_EXECUTOR='events'"):
+            make_executor()
+    finally:
+        if old is None:
+            del os.environ[EXECUTOR_ENV]
+        else:
+            os.environ[EXECUTOR_ENV] = old
