@@ -282,3 +282,19 @@ def test_a_large_batch_processed_in_chunks_equals_small_batches():
     )
     assert list(whole.reason.ravel()) == [s for r in parts for s in r.reason]
     assert 0 < np.mean(whole.reachable) < 1  # both verdicts occur
+
+
+@given(
+    st.tuples(*[st.floats(-0.01, 0.01)] * 3).map(np.array),
+    st.tuples(*[st.floats(-0.05, 0.05)] * 3).map(np.array),
+)
+def test_the_unchecked_per_tick_path_equals_the_checked_one(dp, rpy):
+    from smc_stewart.core.kinematics import lengths_and_jacobian
+
+    g = _geometry()
+    p = g.home_position_m + dp
+    R = rot.rpy_to_matrix(rpy)
+    ik = inverse_kinematics(g, p, R)
+    lengths, J = lengths_and_jacobian(g, p, R)
+    np.testing.assert_array_equal(lengths, ik.lengths_m)
+    np.testing.assert_array_equal(J, ik.jacobian)

@@ -196,3 +196,12 @@ def test_exp_with_rates_equals_the_separate_maps(scale):
     np.testing.assert_allclose(omega, (Jr @ rd[..., None])[..., 0], atol=1e-15)
     expected = (Jr @ rdd[..., None])[..., 0] + rot.right_jacobian_dot_times(r, rd)
     np.testing.assert_allclose(alpha, expected, atol=1e-14)
+
+
+@given(quaternions)
+def test_one_matrix_takes_the_scalar_path_with_the_batch_result(q):
+    R = rot.quaternion_to_matrix(q)
+    single = rot.matrix_to_quaternion(R)  # (3, 3): the per-tick scalar code
+    batch = rot.matrix_to_quaternion(R[None])[0]
+    np.testing.assert_allclose(single, batch, atol=1e-15)
+    assert single[3] >= 0.0

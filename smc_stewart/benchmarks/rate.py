@@ -17,6 +17,7 @@ from pathlib import Path
 import yaml
 
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
+MAX_RE_ENABLES = 3  # attempts to leave a start-up safe hold before the window
 
 
 def _cpu_s(pid: int) -> float:
@@ -40,6 +41,7 @@ def run_rate_benchmark(
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.signals import SignalHandlerOptions
+    from std_srvs.srv import Trigger
 
     from smc_stewart.launcher import GraphProcesses, graph_specs
     from smc_stewart.nodes import messages as m
@@ -66,6 +68,7 @@ def run_rate_benchmark(
                 bridge['_received'] = str(time.monotonic())
 
     node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, on_diag, 50)
+    enable = node.create_client(Trigger, m.ENABLE_SERVICE)
 
     def spin_for(seconds: float, until=lambda: False) -> bool:
         deadline = time.monotonic() + seconds
@@ -98,6 +101,16 @@ def run_rate_benchmark(
                 f'(bridge: {bridge.get("state", "no diagnostics")}; logs in {work_dir / "logs"})'
             )
         spin_for(1.0)  # past the start-up transient
+        # A start-up transient (the last controller process still warming up) can trip the
+        # watchdog into the safe hold, and a held platform sends no commands to count: an
+        # explicit re-enable, as an operator would, before the window opens.
+        re_enables = 0
+        while fresh().get('state') == 'holding' and re_enables < MAX_RE_ENABLES:
+            re_enables += 1
+            future = enable.call_async(Trigger.Request())
+            spin_for(5.0, future.done)
+            spin_for(5.0, lambda: bridge.get('state') == 'running')
+            spin_for(1.0)
         start = fresh()
         cpu0 = {name: _cpu_s(pid) for name, pid in graph.pids().items()}
         t0 = time.monotonic()
@@ -127,7 +140,9 @@ def run_rate_benchmark(
         'command_latency_p50_us': float(end.get('command_latency_p50_us', 'nan')),
         'command_latency_p99_us': float(end.get('command_latency_p99_us', 'nan')),
         'missed_ticks': count(end, 'missed_ticks') - count(start, 'missed_ticks'),
-        'holds': count(end, 'holds'),
+        'holds': count(end, 'holds') - count(start, 'holds'),  # within the window
+        'state_at_end': end.get('state', ''),
+        're_enables_before_window': re_enables,
         'cpu_share': {name: (cpu1[name] - cpu0[name]) / wall for name in cpu1},
         'cores': os.cpu_count(),
     }

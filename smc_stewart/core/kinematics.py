@@ -260,6 +260,18 @@ def _jacobian_from(rb: np.ndarray, d: np.ndarray, lengths: np.ndarray) -> np.nda
     return J
 
 
+def lengths_and_jacobian(
+    geometry: PlatformGeometry, position_m, rotation
+) -> tuple[np.ndarray, np.ndarray]:
+    """Limb lengths (6.33) ``(..., 6)`` and the Jacobian ``(..., 6, 6)`` together, without the
+    reachability checks of :func:`inverse_kinematics` (the per-tick path of a planned move)."""
+    R = np.asarray(rotation, dtype=float)
+    rb = _platform_points(geometry, R)
+    d = np.asarray(position_m, dtype=float)[..., None, :] + rb - geometry.base_joints_m
+    lengths = np.linalg.norm(d, axis=-1)
+    return lengths, _jacobian_from(rb, d, lengths)
+
+
 def jacobian(geometry: PlatformGeometry, position_m, rotation) -> np.ndarray:
     """Jacobian ``(..., 6, 6)``: rows ``[u_i, (R b_i) x u_i]`` map ``[v; omega]`` to ``d'``.
 

@@ -35,7 +35,12 @@ import numpy as np
 
 from smc_stewart.core import rotations
 from smc_stewart.core.geometry import PlatformGeometry
-from smc_stewart.core.kinematics import Pose, UnreachablePose, inverse_kinematics
+from smc_stewart.core.kinematics import (
+    Pose,
+    UnreachablePose,
+    inverse_kinematics,
+    lengths_and_jacobian,
+)
 from smc_stewart.core.params import ConfigError, require_float, require_str
 
 __all__ = [
@@ -498,6 +503,12 @@ def limb_references(
     UnreachablePose
         When ``check`` and a sample is unreachable; names its time and the reason.
     """
+    if not check:
+        # Per tick (the path was checked when it was planned): lengths and Jacobian only,
+        # without the verdict's condition number and limit checks.
+        lengths, J = lengths_and_jacobian(geometry, sample.position_m, sample.rotation)
+        rates = (J @ sample.twist[..., None])[..., 0]
+        return lengths - geometry.home_lengths_m, rates
     ik = inverse_kinematics(geometry, sample.position_m, sample.rotation)
     if check:
         reachable = np.asarray(ik.reachable)
