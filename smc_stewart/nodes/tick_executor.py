@@ -3,19 +3,19 @@
 Measured here (``scripts/bench_executor.py``, publish + wait + take + callback of one
 JointState): rclpy's ``SingleThreadedExecutor`` spends about 175 us of CPU per delivered
 message, most of it rebuilding its wait set over every entity of every node (six parameter
-services per node, clients, guard conditions, waitables) and wrapping each callback in a
-task; waiting on the subscriptions and timers alone and calling the callback directly,
-about 45 us. At 1 kHz a limb controller
-takes two messages per tick and the bridge six, so that difference is the loop.
+services per node, clients, guard conditions, QoS event waitables) and wrapping each
+callback in a task; waiting on the subscriptions and timers alone and calling the callback
+directly costs about 45 us. At 1 kHz a limb controller takes two messages per tick and the
+bridge six, so that difference is most of the loop's CPU.
 
 :class:`TickExecutor` therefore waits on the nodes' subscriptions and timers only and runs
-their callbacks itself (taking messages and calling timers exactly as rclpy's executor
-does), and every ``housekeeping_period_s`` lets a ``SingleThreadedExecutor`` over the same
-nodes, told (``can_execute``) to leave subscriptions and timers alone, serve everything else:
-services (parameters, ``/bridge/enable``), clients, QoS event
-handlers, guard conditions. All in one thread: callbacks never run concurrently, as with
-the single-threaded executor. Ctrl-C / SIGTERM (rclpy's signal handlers shut the context
-down) end :meth:`spin` within one housekeeping period.
+their callbacks itself (taking messages and calling timers as rclpy's executor does), and
+every ``housekeeping_period_s`` lets a ``SingleThreadedExecutor`` over the same nodes, told
+(``can_execute``) to leave subscriptions and timers alone, serve everything else: services
+(parameters, ``/bridge/enable``), clients, QoS event handlers, guard conditions. All in one
+thread: callbacks never run concurrently, as with the single-threaded executor. Ctrl-C /
+SIGTERM (rclpy's signal handlers shut the context down) end :meth:`spin` within one
+housekeeping period.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ class _HousekeepingExecutor(SingleThreadedExecutor):
 
 
 class TickExecutor:
-    """Spin nodes: subscriptions and timers on a lean path, the rest every few milliseconds.
+    """Spin nodes: subscriptions and timers on a lean path, the rest every housekeeping period.
 
     Parameters
     ----------
