@@ -106,11 +106,24 @@ class SmcDisturbanceObserver:
         applied_input : ndarray, shape (n,)
             The input that acted on the plant over ``[k-1, k]`` (A or V).
         """
+        self.advance(applied_input)
+        return self.correct(measured_position_m)
+
+    def advance(self, applied_input: np.ndarray) -> np.ndarray:
+        """First half of :meth:`update`: the nominal model (4.2) over ``[k-1, k]``.
+
+        Returns its position, the one-step prediction of ``x(k)`` (m, shape (n,)); call
+        :meth:`correct` with the measurement next.
+        """
         force = self.model.input_gain * applied_input - self.estimate_n
         state = self._ad @ self.state
         state += self._bd_col * force
         self.state = state
-        v = self._smc.step(measured_position_m - state[0])
+        return state[0]
+
+    def correct(self, measured_position_m: np.ndarray) -> np.ndarray:
+        """Second half of :meth:`update`: the observer SMC (4.6) on ``x(k) - x_hat(k)``."""
+        v = self._smc.step(measured_position_m - self.state[0])
         self.estimate_n = -v
         return self.estimate_n
 

@@ -9,7 +9,8 @@ disturbance observer (4.2)-(4.9) on its nominal model:
 
 - macro: ``m_N q1dd + c_N q1d = K_N i - f_1`` (5.3), feedback from the encoder;
 - micro: ``m_p zdd + c_p zd + k_p z = T_em v - f_2`` (5.5), observer on
-  ``z = tip - macro`` measurements.
+  ``z = tip - macro``, with the nut position between encoder counts estimated in the SMC
+  modes (:mod:`~smc_stewart.core.encoder_estimate`, ``control.macro.encoder_estimate``).
 
 Piezo stroke: the piezo voltage saturates at the amplifier limits with anti-windup; the
 macro loop aims at ``r - c`` with integral action, so in steady state it absorbs the whole
@@ -342,10 +343,12 @@ class DualStageController:
         tip = np.asarray(tip_position_m, dtype=float)
         applied_i = self._current_line.applied_last()
         applied_v = self._voltage_line.applied_last()
-        if self._encoder_estimate is not None:
-            # The nut between counts: the observer's one-step prediction (4.2) kept within
-            # the count (encoder_estimate.py), in place of the raw 16.5 nm steps.
-            qm = self._encoder_estimate.update(qm, self._macro_obs.predict_position([applied_i]))
+        if self.uses_smc:
+            predicted = self._macro_obs.advance(applied_i)  # corrected below, with y1
+            if self._encoder_estimate is not None:
+                # The nut between counts: the observer's one-step prediction (4.2) kept
+                # within the count (encoder_estimate.py), in place of the raw 16.5 nm steps.
+                qm = self._encoder_estimate.update(qm, predicted)
         macro_rate = self._rate(self._prev_macro, qm)
         tip_rate = self._rate(self._prev_tip, tip)
         self._prev_macro, self._prev_tip = qm, tip
@@ -360,7 +363,7 @@ class DualStageController:
         else:
             y1, y1_rate, target = qm, macro_rate, r
         if self.uses_smc:
-            self._macro_obs.update(y1, applied_i)
+            self._macro_obs.correct(y1)
             current = self._macro.step(
                 target - y1, rd - y1_rate, offset=self._macro_obs.compensation()
             )

@@ -279,11 +279,7 @@ def jacobian(geometry: PlatformGeometry, position_m, rotation) -> np.ndarray:
     frame ``base``; the result is the limb length rates (m/s). Differentiating eq. (6.10):
     ``d_i d_i' = (p + R b_i - a_i) . (v + omega x R b_i)``.
     """
-    p = np.asarray(position_m, dtype=float)
-    R = np.asarray(rotation, dtype=float)
-    rb = _platform_points(geometry, R)
-    d = p[..., None, :] + rb - geometry.base_joints_m
-    return _jacobian_from(rb, d, np.linalg.norm(d, axis=-1))
+    return lengths_and_jacobian(geometry, position_m, rotation)[1]
 
 
 def _condition(J: np.ndarray) -> np.ndarray:
