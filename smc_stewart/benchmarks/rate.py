@@ -105,13 +105,14 @@ def run_rate_benchmark(
         # watchdog into the safe hold, and a held platform sends no commands to count: an
         # explicit re-enable, as an operator would, before the window opens.
         re_enables = 0
-        while fresh().get('state') == 'holding' and re_enables < MAX_RE_ENABLES:
+        start = fresh()
+        while start.get('state') == 'holding' and re_enables < MAX_RE_ENABLES:
             re_enables += 1
             future = enable.call_async(Trigger.Request())
             spin_for(5.0, future.done)
             spin_for(5.0, lambda: bridge.get('state') == 'running')
             spin_for(1.0)
-        start = fresh()
+            start = fresh()
         cpu0 = {name: _cpu_s(pid) for name, pid in graph.pids().items()}
         t0 = time.monotonic()
         spin_for(duration_s)

@@ -29,7 +29,6 @@ from typing import Any
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -353,12 +352,8 @@ def _run(make_node, duration_s: float | None = None) -> int:
                 and (deadline is None or time.monotonic() < deadline)
             ):
                 executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
+    except KeyboardInterrupt:
+        pass  # Ctrl-C before the handlers of _StopOnSignals were in place
     except (BagError, ConfigError) as exc:
         print(f'recorder: {exc}', file=sys.stderr)
         return 1
