@@ -62,10 +62,15 @@
         gain_k: 0.104                 # K (A s^2/m) = K~ m_N / K_N with K~ = 0.15 (2.14)
         derivative: backward          # backward (2.16) | filtered
         derivative_filter_hz: 0.0     # first-order filter corner when filtered (Hz)
-        # Nut position fed to the SMC modes' macro loop and piezo observer: interval = the
-        # macro observer's prediction kept within the encoder count (encoder_estimate.py),
+        # Nut position fed to the SMC modes' macro loop and piezo observer (encoder_estimate.py):
+        # tip_aided = tip sensor minus the nominal piezo model, its offset pinned by the count
+        # crossings, kept within the count (dual stage; single stage uses interval);
+        # interval = the macro observer's prediction kept within the encoder count;
         # raw = the count itself (16.5 nm steps; the nut then hunts at rest).
-        encoder_estimate: interval
+        encoder_estimate: tip_aided
+        tip_aided:
+          drift_m_per_s: 1.0e-8       # how fast the piezo model's offset may change (m/s)
+          margin_m: 1.0e-9            # tip sensor quantisation + noise per reading (m)
       macro_observer:                 # SMC disturbance observer (4.2)-(4.9) on m_N, K_N
         c_per_s: 100.0
         d_per_s: 100.0

@@ -32,8 +32,13 @@ def test_platform_rows_cover_every_controller_and_dual_stage_wins(params):
         for c in LIMB_CONTROLLERS
     }
     by = {(r.scenario, r.controller): r for r in rows}
-    for scenario in ('platform_px_0.2mm', 'platform_px_0.1mm'):
-        assert by[scenario, 'smc_dob_dual'].rms_error_m < by[scenario, 'pid_single'].rms_error_m
+    for scenario in ('platform_px_0.2mm', 'platform_px_0.1mm', 'platform_px_50um'):
+        pid_single = by[scenario, 'pid_single'].rms_error_m
+        assert by[scenario, 'smc_dob_dual'].rms_error_m < pid_single
+        # issue 7: SMC + observer at least 3x better than PID where friction dominates
+        assert 3 * by[scenario, 'smc_dob_single'].rms_error_m < pid_single
+    # issue 7: the platform's 50 um move within 10 nm RMS with the dual stage
+    assert by['platform_px_50um', 'smc_dob_dual'].rms_error_m <= 10e-9
     assert all(math.isfinite(r.rms_error_m) and r.max_error_m >= r.rms_error_m for r in rows)
 
 

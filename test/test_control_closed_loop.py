@@ -157,3 +157,21 @@ def test_the_encoder_interval_estimate_stops_the_nut_hunting_at_rest(params, mod
     if mode == 'dual_stage':
         # The piezo loop then holds the tip at the 1 nm sensor's level; raw counts leak in.
         assert err_interval < 1e-9 < 3.0 * err_interval < err_raw
+
+
+def test_the_tip_aided_nut_estimate_lets_the_piezo_follow_a_slow_stick_slip_move(params):
+    """A 9 um limb move in 1 s (a limb of the platform's 50 um p_x move): the nut sticks and
+    slips in the Stribeck region; seen through the tip sensor and the piezo model, the nut
+    motion between counts is known to about a nanometre and the piezo cancels it."""
+    r, rd = sigmoid_profile(9e-6, 1.0, TS, start_s=START_S, total_s=START_S + 1.5)
+
+    def rms(estimate):
+        res = simulate_limb(
+            {**params, 'control.macro.encoder_estimate': estimate}, 'smc_dob_dual', r, rd,
+            evaluate_from_s=START_S,
+        )  # fmt: skip
+        return float(res.rms_error_m[0])
+
+    tip_aided, interval = rms('tip_aided'), rms('interval')
+    assert tip_aided < 2e-9
+    assert tip_aided < 0.4 * interval

@@ -10,7 +10,9 @@ disturbance observer (4.2)-(4.9) on its nominal model:
 - macro: ``m_N q1dd + c_N q1d = K_N i - f_1`` (5.3), feedback from the encoder;
 - micro: ``m_p zdd + c_p zd + k_p z = T_em v - f_2`` (5.5), observer on
   ``z = tip - macro``, with the nut position between encoder counts estimated in the SMC
-  modes (:mod:`~smc_stewart.core.encoder_estimate`, ``control.macro.encoder_estimate``).
+  modes (:mod:`~smc_stewart.core.encoder_estimate`, ``control.macro.encoder_estimate``:
+  ``tip_aided`` in the dual-stage mode, the macro observer's prediction within the count in
+  the single-stage one, whose baseline has only the encoder).
 
 Piezo stroke: the piezo voltage saturates at the amplifier limits with anti-windup; the
 macro loop aims at ``r - c`` with integral action, so in steady state it absorbs the whole
@@ -37,7 +39,7 @@ import numpy as np
 
 from smc_stewart.core.ball_screw import BallScrewParams
 from smc_stewart.core.disturbance_observer import NominalModel, SmcDisturbanceObserver
-from smc_stewart.core.encoder_estimate import EncoderIntervalEstimate
+from smc_stewart.core.encoder_estimate import EncoderIntervalEstimate, TipAidedNutEstimate
 from smc_stewart.core.force_observer import ForceObserver
 from smc_stewart.core.lugre import LuGreParams
 from smc_stewart.core.params import (
@@ -110,6 +112,8 @@ class LimbControlConfig:
     micro_feedforward: bool
     encoder_resolution_m: float
     encoder_estimate: str
+    tip_aided_drift_m_per_s: float
+    tip_aided_margin_m: float
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> LimbControlConfig:
@@ -166,7 +170,16 @@ class LimbControlConfig:
             micro_feedforward=require_bool(params, 'control.micro.feedforward', True),
             encoder_resolution_m=screw.encoder_resolution_m,
             encoder_estimate=require_str(
-                params, 'control.macro.encoder_estimate', 'interval', choices=('interval', 'raw')
+                params,
+                'control.macro.encoder_estimate',
+                'tip_aided',
+                choices=('tip_aided', 'interval', 'raw'),
+            ),
+            tip_aided_drift_m_per_s=require_float(
+                params, 'control.macro.tip_aided.drift_m_per_s', 1e-8, min_value=0.0
+            ),
+            tip_aided_margin_m=require_float(
+                params, 'control.macro.tip_aided.margin_m', 1e-9, min_value=0.0
             ),
         )
 
@@ -246,12 +259,21 @@ class DualStageController:
             self._macro_obs = None
             self._micro_obs = None
         self._force_obs = ForceObserver(cfg.piezo, cfg.force_observer, period_s, n)
-        # Between encoder counts (SMC modes: the macro observer supplies the prediction).
-        self._encoder_estimate = (
-            EncoderIntervalEstimate(cfg.encoder_resolution_m, n)
-            if self.uses_smc and cfg.encoder_estimate == 'interval'
-            else None
-        )
+        # Between encoder counts (SMC modes; encoder_estimate.py). The tip-aided estimate
+        # needs the piezo loop, so the single-stage mode falls back to the interval one.
+        self._encoder_estimate = None
+        self._tip_estimate = None
+        if self.uses_smc and cfg.encoder_estimate == 'tip_aided' and self.dual:
+            self._tip_estimate = TipAidedNutEstimate(
+                cfg.encoder_resolution_m,
+                n,
+                cfg.micro_model,
+                period_s,
+                cfg.tip_aided_drift_m_per_s,
+                cfg.tip_aided_margin_m,
+            )
+        elif self.uses_smc and cfg.encoder_estimate != 'raw':
+            self._encoder_estimate = EncoderIntervalEstimate(cfg.encoder_resolution_m, n)
         self.reset()
 
     def reset(
@@ -283,6 +305,8 @@ class DualStageController:
         )
         if self._encoder_estimate is not None:
             qm = self._encoder_estimate.reset(qm)
+        elif self._tip_estimate is not None:
+            qm = self._tip_estimate.reset(qm, v0, tip)
         y1 = qm if self.dual or cfg.single_stage_feedback != 'tip' else tip
         if self.uses_smc:
             # Output = u + compensation (+ feed-forward): start u so that the sum is the
@@ -345,9 +369,12 @@ class DualStageController:
         applied_v = self._voltage_line.applied_last()
         if self.uses_smc:
             predicted = self._macro_obs.advance(applied_i)  # corrected below, with y1
-            if self._encoder_estimate is not None:
-                # The nut between counts: the observer's one-step prediction (4.2) kept
-                # within the count (encoder_estimate.py), in place of the raw 16.5 nm steps.
+            # The nut between counts (encoder_estimate.py), in place of the raw 16.5 nm
+            # steps: tip sensor minus the piezo model, or the observer's prediction (4.2),
+            # either kept within the count.
+            if self._tip_estimate is not None:
+                qm = self._tip_estimate.update(qm, tip, applied_v)
+            elif self._encoder_estimate is not None:
                 qm = self._encoder_estimate.update(qm, predicted)
         macro_rate = self._rate(self._prev_macro, qm)
         tip_rate = self._rate(self._prev_tip, tip)

@@ -1,4 +1,10 @@
-"""Ball-screw position between encoder counts: the model prediction kept inside the count.
+"""Ball-screw (nut) position between encoder counts, kept inside the count.
+
+Two estimates, both set-membership on the count (``control.macro.encoder_estimate``):
+
+- :class:`EncoderIntervalEstimate` (``interval``): the macro observer's prediction, clipped;
+- :class:`TipAidedNutEstimate` (``tip_aided``, dual-stage SMC): the tip sensor minus the
+  nominal piezo model, with the model's offset pinned by the count crossings.
 
 An incremental encoder reading ``n`` counts says only that the nut is somewhere in
 ``[n q, (n + 1) q)`` (``q`` = travel per count, 16.5 nm here; the quantisation of
@@ -19,7 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ['EncoderIntervalEstimate']
+from smc_stewart.core.disturbance_observer import NominalModel
+
+__all__ = ['EncoderIntervalEstimate', 'TipAidedNutEstimate']
 
 
 class EncoderIntervalEstimate:
@@ -49,4 +57,101 @@ class EncoderIntervalEstimate:
         """The prediction ``predicted_m`` clipped to ``[encoder_m, encoder_m + q]`` (m)."""
         low = np.asarray(encoder_m, float)
         self.position_m = np.clip(predicted_m, low, low + self.resolution_m)
+        return self.position_m
+
+
+class TipAidedNutEstimate:
+    """Nut positions of ``n`` dual-stage limbs from the tip sensor, the piezo model and the count.
+
+    The tip sensor sees nut plus piezo, ``tip = q_1 + z``, at 1 nm; the piezo extension
+    follows its voltage through the nominal model (5.5) (``m_p zdd + c_p zd + k_p z = T_N v``,
+    exact ZOH, fed the voltage that acted), up to an offset ``b`` that changes slowly
+    (hysteresis, creep, gain error, a steady tip force). So ``s = tip - z_model`` is the nut
+    position up to ``b``, with the tip sensor's resolution. ``b`` is kept as the interval of
+    values consistent with every count so far: each tick intersects it with
+    ``[n q - s, (n + 1) q - s]`` (widened by ``margin_m`` for the tip sensor's quantisation and
+    noise) after widening it by ``drift_m_per_s * T`` for the slow changes. Every count the nut
+    crosses pins ``b`` to within the margin, and at rest the tip sensor shows nut creep of a
+    fraction of a count that the encoder cannot. The estimate is ``s`` plus the middle of
+    that interval, clipped to the count; if the count contradicts the interval (``b`` moved
+    faster than allowed, e.g. a sudden tip force), the interval restarts between the two,
+    and the count alone bounds the estimate as in :class:`EncoderIntervalEstimate`.
+
+    Parameters
+    ----------
+    resolution_m : float
+        Travel per count ``q`` (m).
+    n : int
+    piezo_model : NominalModel
+        The controller's nominal piezo model (input gain in N/V).
+    period_s : float
+    drift_m_per_s : float
+        How fast the model offset ``b`` may change (m/s).
+    margin_m : float
+        Tip sensor quantisation and noise allowed in each constraint (m).
+    """
+
+    def __init__(
+        self,
+        resolution_m: float,
+        n: int,
+        piezo_model: NominalModel,
+        period_s: float,
+        drift_m_per_s: float,
+        margin_m: float,
+    ):
+        if not resolution_m > 0.0:
+            raise ValueError(f'encoder resolution must be positive, got {resolution_m!r} m')
+        if not (drift_m_per_s >= 0.0 and margin_m >= 0.0):
+            raise ValueError(
+                f'drift ({drift_m_per_s!r} m/s) and margin ({margin_m!r} m) must be >= 0'
+            )
+        self.resolution_m = float(resolution_m)
+        self.n = n
+        self._ad, bd = piezo_model.discretise(period_s)
+        self._bd_col = bd.reshape(2, 1) * piezo_model.input_gain  # per volt
+        self._static_m_per_v = piezo_model.static_gain_m_per_input()
+        self._widen_m = float(drift_m_per_s) * period_s
+        self._margin_m = float(margin_m)
+        self.reset(0.0, 0.0, 0.0)
+
+    def reset(
+        self,
+        encoder_m: np.ndarray | float,
+        voltage_v: np.ndarray | float,
+        tip_m: np.ndarray | float,
+    ) -> np.ndarray:
+        """Start with the piezo model at rest at ``voltage_v`` and ``b`` known only from this
+        reading; the estimate at the centre of the count (m, shape (n,))."""
+        n = self.n
+        reading = np.broadcast_to(np.asarray(encoder_m, float), (n,))
+        volts = np.broadcast_to(np.asarray(voltage_v, float), (n,))
+        self.model_state = np.vstack([self._static_m_per_v * volts, np.zeros(n)])
+        s = np.broadcast_to(np.asarray(tip_m, float), (n,)) - self.model_state[0]
+        self.offset_low_m = reading - s - self._margin_m
+        self.offset_high_m = reading + self.resolution_m - s + self._margin_m
+        self.position_m = reading + 0.5 * self.resolution_m
+        return self.position_m
+
+    def update(
+        self, encoder_m: np.ndarray, tip_m: np.ndarray, applied_voltage_v: np.ndarray
+    ) -> np.ndarray:
+        """Advance the piezo model with the voltage that acted over ``[k-1, k]`` and return
+        the nut estimate at ``k`` (m, shape (n,)) from the count and the tip reading."""
+        state = self._ad @ self.model_state
+        state += self._bd_col * applied_voltage_v
+        self.model_state = state
+        s = tip_m - state[0]
+        low_count = encoder_m - s
+        low = np.maximum(self.offset_low_m - self._widen_m, low_count - self._margin_m)
+        high = np.minimum(
+            self.offset_high_m + self._widen_m, low_count + (self.resolution_m + self._margin_m)
+        )
+        contradicted = low > high
+        if contradicted.any():
+            middle = 0.5 * (low + high)
+            low = np.where(contradicted, middle, low)
+            high = np.where(contradicted, middle, high)
+        self.offset_low_m, self.offset_high_m = low, high
+        self.position_m = np.clip(s + 0.5 * (low + high), encoder_m, encoder_m + self.resolution_m)
         return self.position_m
