@@ -132,22 +132,30 @@ class BridgeNode(Node):
         self._enabled_pub = self.create_publisher(Bool, m.ENABLED, m.LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         self._markers_pub = self.create_publisher(MarkerArray, m.MARKERS, 10)
+        # Commands as raw CDR, decoded without building rclpy message objects.
+        self._read_command = [
+            m.RawReader(
+                m.command_topic(limb),
+                m.COMMAND_LAYOUTS[limb],
+                JointState,
+                m.command_from_layout,
+                m.command_from_message,
+                self.get_logger(),
+            )
+            for limb in range(1, n + 1)
+        ]
         for limb in range(1, n + 1):
             self.create_subscription(
                 JointState,
                 m.command_topic(limb),
-                lambda msg, index=limb - 1: self._on_command(index, msg),
+                lambda data, index=limb - 1: self._on_command(index, data),
                 qos,
+                raw=True,
             )
         self.create_service(Trigger, m.ENABLE_SERVICE, self._on_enable)
         self.create_service(Trigger, m.START_SERVICE, self._on_start)
 
-        self._state_msg = m.make_joint_state(m.STATE_JOINTS, frame_id=m.BASE_FRAME)
-        self._pose_msg = PoseStamped()
-        self._pose_msg.header.frame_id = m.BASE_FRAME
-        self._true_pose_msg = PoseStamped()
-        self._true_pose_msg.header.frame_id = m.BASE_FRAME
-        self._clock_msg = ClockMsg()
+        self._state_values = np.empty((n, 2))  # (macro, tip) or (current, voltage) per limb
         self._enabled_state: bool | None = None
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -216,17 +224,15 @@ class BridgeNode(Node):
 
     def _publish_state(self, stamp_ns: int, macro: np.ndarray, tip: np.ndarray) -> None:
         if self._clock_pub is not None:
-            m.ns_to_stamp(stamp_ns, self._clock_msg.clock)
-            self._clock_pub.publish(self._clock_msg)
-        msg = self._state_msg
-        m.ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.position = np.column_stack((macro, tip)).ravel().tolist()
-        msg.effort = (
-            np.column_stack((self._backend.applied_current_a, self._backend.applied_voltage_v))
-            .ravel()
-            .tolist()
+            self._clock_pub.publish(m.CLOCK_LAYOUT.encode(stamp_ns))
+        values = self._state_values
+        values[:, 0], values[:, 1] = macro, tip
+        position = values.ravel().copy()
+        values[:, 0] = self._backend.applied_current_a
+        values[:, 1] = self._backend.applied_voltage_v
+        self._state_pub.publish(
+            m.STATE_LAYOUT.encode(stamp_ns, position=position, effort=values.ravel())
         )
-        self._state_pub.publish(msg)
 
     def _update_pose(self, stamp_ns: int, tip: np.ndarray) -> None:
         g = self._geometry
@@ -238,8 +244,9 @@ class BridgeNode(Node):
             if self._fk_failures == 1 or self._fk_failures % 1000 == 0:
                 self.get_logger().error(f'measured pose: {exc}')
             return
-        m.fill_pose(self._pose_msg, self._pose.position_m, self._pose.quaternion_xyzw, stamp_ns)
-        self._pose_pub.publish(self._pose_msg)
+        self._pose_pub.publish(
+            m.POSE_LAYOUT.encode(stamp_ns, self._pose.position_m, self._pose.quaternion_xyzw)
+        )
         if hasattr(self._backend, 'set_platform_pose'):
             self._backend.set_platform_pose(self._pose.position_m, self._pose.rotation)
         true_tip = self._backend.true_tip_position_m()
@@ -249,13 +256,11 @@ class BridgeNode(Node):
             except ForwardKinematicsError:
                 return
             self._true_pose = fk.pose
-            m.fill_pose(
-                self._true_pose_msg,
-                self._true_pose.position_m,
-                self._true_pose.quaternion_xyzw,
-                stamp_ns,
+            self._true_pose_pub.publish(
+                m.POSE_LAYOUT.encode(
+                    stamp_ns, self._true_pose.position_m, self._true_pose.quaternion_xyzw
+                )
             )
-            self._true_pose_pub.publish(self._true_pose_msg)
 
     def _apply_outputs(self, k: int) -> None:
         """Outputs for the period starting at tick k: commands of tick k-1, or the hold."""
@@ -284,15 +289,14 @@ class BridgeNode(Node):
 
     # ---- commands and lockstep ------------------------------------------------------------
 
-    def _on_command(self, index: int, msg: JointState) -> None:
-        stamp_ns = m.stamp_to_ns(msg.header.stamp)
-        tick = self._tick_of(stamp_ns)
-        if tick is None:
+    def _on_command(self, index: int, data: bytes) -> None:
+        decoded = self._read_command[index](data)
+        if decoded is None:  # unreadable, or no effort pair (logged by the reader)
             self._unknown_stamp += 1
             return
-        try:
-            current, voltage = float(msg.effort[0]), float(msg.effort[1])
-        except (IndexError, TypeError, ValueError):
+        stamp_ns, current, voltage = decoded
+        tick = self._tick_of(stamp_ns)
+        if tick is None:
             self._unknown_stamp += 1
             return
         if not (np.isfinite(current) and np.isfinite(voltage)):
@@ -383,6 +387,7 @@ class BridgeNode(Node):
             'command_age_periods': np.maximum(wd.age_ticks(max(self._tick, 0)), 0).tolist(),
             'holds': wd.hold_count,
             'rejected_commands': self._unknown_stamp,
+            'commands_deserialised_by_rclpy': sum(r.deserialised for r in self._read_command),
             'lockstep_timeouts': self._lockstep_timeouts,
             # lockstep.end_s reached, with the six commands of the last tick (or a timeout)
             'lockstep_finished': self._finished,

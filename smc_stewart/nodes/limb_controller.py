@@ -86,10 +86,28 @@ class LimbControllerNode(Node):
 
         qos = m.CONTROL_QOS
         self._cmd_pub = self.create_publisher(JointState, m.command_topic(self.limb), qos)
+        self._cmd_layout = m.COMMAND_LAYOUTS[self.limb]
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
-        self.create_subscription(JointState, m.LIMBS_REFERENCE, self._on_reference, qos)
-        self.create_subscription(JointState, m.LIMBS_STATE, self._on_state, qos)
-        self._cmd_msg = m.make_joint_state(m.command_joints(self.limb))
+        # Per-tick inputs as raw CDR, decoded without building rclpy message objects.
+        logger = self.get_logger()
+        self._read_reference = m.RawReader(
+            m.LIMBS_REFERENCE,
+            m.REFERENCE_LAYOUT,
+            JointState,
+            m.reference_from_layout,
+            m.reference_from_message,
+            logger,
+        )
+        self._read_state = m.RawReader(
+            m.LIMBS_STATE,
+            m.STATE_LAYOUT,
+            JointState,
+            m.state_from_layout,
+            m.state_from_message,
+            logger,
+        )
+        self.create_subscription(JointState, m.LIMBS_REFERENCE, self._on_reference, qos, raw=True)
+        self.create_subscription(JointState, m.LIMBS_STATE, self._on_state, qos, raw=True)
         period = require_float(params, 'diagnostics_period_s')
         self.create_timer(
             period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -101,15 +119,14 @@ class LimbControllerNode(Node):
 
     # ---- inputs ---------------------------------------------------------------------------
 
-    def _on_reference(self, msg: JointState) -> None:
-        try:
-            pos, vel = m.reference_arrays(msg)
-        except (KeyError, IndexError, ValueError):
+    def _on_reference(self, data: bytes) -> None:
+        decoded = self._read_reference(data)
+        if decoded is None:
             return
+        stamp_ns, pos, vel = decoded
         ref = (float(pos[self.index]), float(vel[self.index]))
         if not (np.isfinite(ref[0]) and np.isfinite(ref[1])):
             return
-        stamp_ns = m.stamp_to_ns(msg.header.stamp)
         self._refs[stamp_ns] = ref
         while len(self._refs) > REFERENCE_BUFFER:
             self._refs.popitem(last=False)
@@ -120,8 +137,11 @@ class LimbControllerNode(Node):
             self._pending_state = None
             self._compute(pending, ref)
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp_ns = m.stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        decoded = self._read_state(data)
+        if decoded is None:
+            return
+        stamp_ns, macro, tip, effort = decoded
         if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
             return  # a sample that is not newer than the last one computed: never step twice
         if not self._lockstep:
@@ -132,11 +152,6 @@ class LimbControllerNode(Node):
                 # and answer the newest sample instead.
                 self._stale_samples += 1
                 return
-        try:
-            macro, tip = m.state_arrays(msg)
-            effort = np.asarray(msg.effort, dtype=float).reshape(m.N_LIMBS, 2)
-        except (KeyError, IndexError, ValueError):
-            return
         sample = (
             stamp_ns,
             float(macro[self.index]),
@@ -173,10 +188,7 @@ class LimbControllerNode(Node):
         )
         current_a, voltage_v = float(current[0]), float(voltage[0])
         self._steps += 1
-        msg = self._cmd_msg
-        m.ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.effort = [current_a, voltage_v]
-        self._cmd_pub.publish(msg)
+        self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=(current_a, voltage_v)))
         self._last_command = (current_a, voltage_v)
         self._last_stamp_ns = stamp_ns
         self._compute_s.add(time.perf_counter() - start)
@@ -191,6 +203,10 @@ class LimbControllerNode(Node):
             'restarts_after_hold': self._restarts,
             'stale_reference_ticks': self._stale_reference,
             'stale_samples_dropped': self._stale_samples,
+            'inputs_deserialised_by_rclpy': (
+                self._read_state.deserialised + self._read_reference.deserialised
+            ),
+            'inputs_refused': self._read_state.refused + self._read_reference.refused,
             'compute_p50_us': self._compute_s.percentile(50) * 1e6,
             'compute_p99_us': self._compute_s.percentile(99) * 1e6,
         }

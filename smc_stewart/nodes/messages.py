@@ -1,7 +1,9 @@
 """Topic names, joint names, QoS and message <-> array conversion (ARCHITECTURE.md section 2).
 
 The only place that knows the wire layout: nodes call these helpers and hand numpy arrays
-to core objects. Message objects are built once and refilled every tick.
+to core objects. The per-tick topics travel as raw CDR both ways: the layouts below (see
+:mod:`smc_stewart.nodes.cdr`) encode what the nodes publish, and :class:`RawReader` decodes
+what they take, falling back to rclpy's deserialisation for a message of another shape.
 """
 
 from __future__ import annotations
@@ -10,13 +12,17 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+
+from smc_stewart.nodes import cdr
 
 N_LIMBS = 6
 BASE_FRAME = 'base'
@@ -52,6 +58,20 @@ STATE_JOINTS = [
 
 def command_joints(limb: int) -> list[str]:
     return [f'limb_{limb}_motor', f'limb_{limb}_piezo']
+
+
+# The wire layouts of the per-tick messages this package publishes (ARCHITECTURE.md section 2).
+STATE_LAYOUT = cdr.JointStateLayout(
+    STATE_JOINTS, BASE_FRAME, n_position=2 * N_LIMBS, n_effort=2 * N_LIMBS
+)
+REFERENCE_LAYOUT = cdr.JointStateLayout(
+    REFERENCE_JOINTS, BASE_FRAME, n_position=N_LIMBS, n_velocity=N_LIMBS
+)
+COMMAND_LAYOUTS = {
+    limb: cdr.JointStateLayout(command_joints(limb), n_effort=2) for limb in range(1, N_LIMBS + 1)
+}
+POSE_LAYOUT = cdr.PoseStampedLayout(BASE_FRAME)
+CLOCK_LAYOUT = cdr.ClockLayout()
 
 
 # The control loop: every sample matters and lockstep must not lose one.
@@ -135,6 +155,103 @@ def reference_arrays(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
     index = {name: i for i, name in enumerate(msg.name)}
     order = [index[name] for name in REFERENCE_JOINTS]
     return pos[order], vel[order]
+
+
+# ---- raw per-tick messages: (fast) fixed layout, else rclpy -------------------------------
+
+
+def state_from_layout(sample: cdr.JointStateSample):
+    """``/limbs/state`` as (stamp_ns, macro_position_m (6,), tip_position_m (6,), effort (6, 2))."""
+    values = sample.position.reshape(N_LIMBS, 2)
+    return sample.stamp_ns, values[:, 0], values[:, 1], sample.effort.reshape(N_LIMBS, 2)
+
+
+def state_from_message(msg: JointState):
+    macro, tip = state_arrays(msg)
+    effort = np.asarray(msg.effort, dtype=float).reshape(N_LIMBS, 2)
+    return stamp_to_ns(msg.header.stamp), macro, tip, effort
+
+
+def reference_from_layout(sample: cdr.JointStateSample):
+    """``/limbs/reference`` as (stamp_ns, elongation_m (6,), velocity_m_s (6,))."""
+    return sample.stamp_ns, sample.position, sample.velocity
+
+
+def reference_from_message(msg: JointState):
+    pos, vel = reference_arrays(msg)
+    return stamp_to_ns(msg.header.stamp), pos, vel
+
+
+def command_from_layout(sample: cdr.JointStateSample):
+    """``/limb_<i>/command`` as (stamp_ns, current_a, voltage_v)."""
+    return sample.stamp_ns, float(sample.effort[0]), float(sample.effort[1])
+
+
+def command_from_message(msg: JointState):
+    return stamp_to_ns(msg.header.stamp), float(msg.effort[0]), float(msg.effort[1])
+
+
+def pose_from_layout(sample: cdr.PoseSample):
+    """A PoseStamped as (stamp_ns, position_m (3,), quaternion_xyzw (4,))."""
+    return sample
+
+
+def pose_from_message(msg: PoseStamped):
+    return (stamp_to_ns(msg.header.stamp), *pose_arrays(msg))
+
+
+class RawReader:
+    """Decodes the raw CDR of one per-tick topic (a ``raw=True`` subscription's bytes).
+
+    Bytes in ``layout`` (what this package publishes) are read directly; anything else (a
+    third-party publisher with other joint names, order or frame, big endian) is
+    deserialised by rclpy and converted by name, as before. Bytes that neither can read,
+    or a message that lacks a joint, are refused: :meth:`__call__` returns None and the
+    first refusal (then every 1000th) is logged with the reason. Never raises on input.
+
+    Parameters
+    ----------
+    topic : str
+        For the log lines.
+    layout : cdr layout
+        The expected layout.
+    msg_type : type
+        The ROS message type, for rclpy's deserialisation.
+    from_layout, from_message : callables
+        Convert a decoded layout sample, or a deserialised message, to the caller's tuple.
+    logger : rclpy logger
+    """
+
+    def __init__(self, topic, layout, msg_type, from_layout, from_message, logger) -> None:
+        self.topic = topic
+        self._layout = layout
+        self._msg_type = msg_type
+        self._from_layout = from_layout
+        self._from_message = from_message
+        self._logger = logger
+        self.deserialised = 0  # messages not in the layout, read through rclpy
+        self.refused = 0
+
+    def __call__(self, data: bytes):
+        sample = self._layout.decode(data)
+        if sample is not None:
+            return self._from_layout(sample)
+        self.deserialised += 1
+        if self.deserialised == 1:
+            self._logger.info(
+                f'{self.topic}: a message not in the layout {self._layout.describe()}; '
+                'such messages are deserialised by rclpy and read by joint name (slower)'
+            )
+        try:
+            return self._from_message(deserialize_message(data, self._msg_type))
+        except (_rclpy.RMWError, KeyError, IndexError, TypeError, ValueError) as exc:
+            self.refused += 1
+            if self.refused == 1 or self.refused % 1000 == 0:
+                self._logger.warning(
+                    f'{self.topic}: message refused ({self.refused} so far): '
+                    f'{type(exc).__name__}: {exc}'
+                )
+            return None
 
 
 def diagnostic_status(

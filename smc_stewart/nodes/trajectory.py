@@ -60,7 +60,7 @@ class TrajectoryNode(Node):
         self._geometry = self._planner.geometry
         self._monitor = PeriodMonitor(1.0 / rate_hz)
         self._last_clock_ns: int | None = None
-        self._measured_msg: PoseStamped | None = None
+        self._measured_pose: bytes | None = None  # raw CDR of the newest /platform/pose
         self._enabled_seen = False
         self._held = False
         self._last_status = ''
@@ -73,15 +73,25 @@ class TrajectoryNode(Node):
         )
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         self.create_subscription(PoseStamped, m.POSE_SETPOINT, self._on_setpoint, m.SETPOINT_QOS)
-        self.create_subscription(PoseStamped, m.POSE_MEASURED, self._on_measured, qos)
+        # Per-tick inputs as raw CDR: decoded only when needed, without rclpy message objects.
+        logger = self.get_logger()
+        self._read_pose = m.RawReader(
+            m.POSE_MEASURED,
+            m.POSE_LAYOUT,
+            PoseStamped,
+            m.pose_from_layout,
+            m.pose_from_message,
+            logger,
+        )
+        self._read_clock = m.RawReader(
+            m.CLOCK, m.CLOCK_LAYOUT, ClockMsg, int, lambda msg: m.stamp_to_ns(msg.clock), logger
+        )
+        self.create_subscription(PoseStamped, m.POSE_MEASURED, self._on_measured, qos, raw=True)
         self.create_subscription(Bool, m.ENABLED, self._on_enabled, m.LATCHED_QOS)
 
-        self._pose_msg = PoseStamped()
-        self._pose_msg.header.frame_id = m.BASE_FRAME
-        self._limb_msg = m.make_joint_state(m.REFERENCE_JOINTS, frame_id=m.BASE_FRAME)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self._lockstep:
-            self.create_subscription(ClockMsg, m.CLOCK, self._on_clock, qos)
+            self.create_subscription(ClockMsg, m.CLOCK, self._on_clock, qos, raw=True)
         else:
             self.create_timer(1.0 / rate_hz, self._on_timer, clock=steady)
         period = require_float(params, 'diagnostics_period_s')
@@ -93,8 +103,10 @@ class TrajectoryNode(Node):
 
     # ---- ticks ----------------------------------------------------------------------------
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        now_ns = m.stamp_to_ns(msg.clock)
+    def _on_clock(self, data: bytes) -> None:
+        now_ns = self._read_clock(data)
+        if now_ns is None:
+            return
         if self._last_clock_ns is not None and now_ns <= self._last_clock_ns:
             return  # not a new tick
         if self._last_clock_ns is None:
@@ -116,13 +128,16 @@ class TrajectoryNode(Node):
                 ok=not reason,
             )
         sample = reference.sample
-        m.fill_pose(self._pose_msg, sample.position_m, sample.quaternion_xyzw, stamp_ns)
-        msg = self._limb_msg
-        m.ns_to_stamp(stamp_ns, msg.header.stamp)
-        msg.position = reference.elongations_m.tolist()
-        msg.velocity = reference.elongation_rates_m_s.tolist()
-        self._pose_ref_pub.publish(self._pose_msg)
-        self._limb_ref_pub.publish(msg)
+        self._pose_ref_pub.publish(
+            m.POSE_LAYOUT.encode(stamp_ns, sample.position_m, sample.quaternion_xyzw)
+        )
+        self._limb_ref_pub.publish(
+            m.REFERENCE_LAYOUT.encode(
+                stamp_ns,
+                position=reference.elongations_m,
+                velocity=reference.elongation_rates_m_s,
+            )
+        )
 
     # ---- setpoints ------------------------------------------------------------------------
 
@@ -164,8 +179,8 @@ class TrajectoryNode(Node):
 
     # ---- safety ---------------------------------------------------------------------------
 
-    def _on_measured(self, msg: PoseStamped) -> None:
-        self._measured_msg = msg  # converted only when needed (a re-seed), not every tick
+    def _on_measured(self, data: bytes) -> None:
+        self._measured_pose = data  # decoded only when needed (a re-seed), not every tick
 
     def _on_enabled(self, msg: Bool) -> None:
         if msg.data:
@@ -178,11 +193,12 @@ class TrajectoryNode(Node):
             self._reseed('safe hold')
 
     def _reseed(self, why: str) -> None:
-        if self._measured_msg is None:
+        decoded = self._read_pose(self._measured_pose) if self._measured_pose else None
+        if decoded is None:
             self.get_logger().error(f'{why}: no measured pose received; reference unchanged')
             return
         try:
-            measured = Pose.from_quaternion(*m.pose_arrays(self._measured_msg))
+            measured = Pose.from_quaternion(decoded[1], decoded[2])
         except ValueError as exc:
             self.get_logger().error(f'{why}: measured pose unusable ({exc}); reference unchanged')
             return

@@ -1,0 +1,308 @@
+"""Fixed-layout CDR for the per-tick messages the graph publishes itself (no rclpy import).
+
+rclpy turns every received message into Python objects (a JointState: header, a list of
+``str``, three ``array('d')``) and every published one back: at 1 kHz that conversion was a
+large part of a node's CPU. The per-tick JointState, PoseStamped and Clock messages of the
+graph always carry the same joint names, frame and sequence lengths, so their serialised
+bytes are a fixed template in which only the stamp and the doubles change. A layout builds
+that template once; :meth:`encode` writes stamp and values into a copy, :meth:`decode` checks
+that received bytes have exactly that shape (same length, same constant bytes) and reads the
+stamp and the values. Bytes of any other shape (other names, order or frame, big endian,
+truncated) are not ours: :meth:`decode` returns None and the caller deserialises them with
+rclpy (``messages.RawReader``).
+
+The encoding is plain CDR (XCDR version 1, little endian) as Fast DDS puts it on the wire for
+ROS 2: the encapsulation header ``00 01 00 00``, then the members in order; each primitive is
+aligned to its size (at most 8) counted from the end of the header; a string is a uint32
+length including the terminating NUL, then its bytes and the NUL; a sequence is a uint32
+count, then the elements (an empty sequence of doubles has no alignment padding). Padding
+bytes are zero, as on the wire, so the same values give the same bytes (lockstep bags).
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    'ENCAPSULATION_CDR_LE',
+    'ClockLayout',
+    'JointStateLayout',
+    'JointStateSample',
+    'PoseStampedLayout',
+    'PoseSample',
+]
+
+ENCAPSULATION_CDR_LE = b'\x00\x01\x00\x00'  # representation CDR_LE, options 0
+_HEADER_BYTES = len(ENCAPSULATION_CDR_LE)
+_NS_PER_S = 1_000_000_000
+_STAMP = struct.Struct('<iI')  # builtin_interfaces/Time: int32 sec, uint32 nanosec
+_DOUBLE = np.dtype('<f8')
+
+
+class JointStateSample(NamedTuple):
+    """A decoded JointState: stamp (ns) and read-only float64 views of the sequences."""
+
+    stamp_ns: int
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+class PoseSample(NamedTuple):
+    """A decoded PoseStamped: stamp (ns), position_m (3,), quaternion_xyzw (4,)."""
+
+    stamp_ns: int
+    position_m: np.ndarray
+    quaternion_xyzw: np.ndarray
+
+
+class _Template:
+    """Builds a template: constant bytes, zero padding, and the offsets of the variable fields."""
+
+    def __init__(self) -> None:
+        self.data = bytearray(ENCAPSULATION_CDR_LE)
+        self.constant: list[tuple[int, int]] = [(0, _HEADER_BYTES)]
+        self.variable: list[tuple[int, int]] = []
+
+    def _align(self, size: int) -> None:
+        self.data += bytes(-(len(self.data) - _HEADER_BYTES) % size)
+
+    def _add(self, chunk: bytes, ranges: list[tuple[int, int]]) -> int:
+        start = len(self.data)
+        self.data += chunk
+        ranges.append((start, len(self.data)))
+        return start
+
+    def uint32(self, value: int) -> None:
+        self._align(4)
+        self._add(struct.pack('<I', value), self.constant)
+
+    def string(self, text: str) -> None:
+        encoded = text.encode('utf-8')
+        if b'\x00' in encoded:
+            raise ValueError(f'CDR strings cannot contain NUL: {text!r}')
+        self.uint32(len(encoded) + 1)
+        self._add(encoded + b'\x00', self.constant)
+
+    def stamp(self) -> int:
+        self._align(4)
+        return self._add(bytes(_STAMP.size), self.variable)
+
+    def doubles(self, count: int) -> int:
+        """A fixed number of doubles (an array member, no count); its byte offset."""
+        self._align(8)
+        return self._add(bytes(8 * count), self.variable)
+
+    def double_sequence(self, count: int) -> int | None:
+        """A sequence<double> of ``count`` elements; its first element's offset (None: empty)."""
+        if count < 0:
+            raise ValueError(f'sequence length must be >= 0: {count}')
+        self.uint32(count)
+        return self.doubles(count) if count else None
+
+    def finish(self):
+        """(template, blocks, constants, variable): ``blocks`` are the runs between variable
+        fields (constants with their zero padding, the quick check); ``constants`` the
+        constant bytes alone (the check for a sender whose padding bytes are not zero);
+        ``variable`` the stamp and value ranges."""
+        size = len(self.data)
+        blocks, start = [], 0
+        for begin, end in self.variable:
+            if begin > start:
+                blocks.append((start, begin))
+            start = end
+        if size > start:
+            blocks.append((start, size))
+        merged: list[tuple[int, int]] = []
+        for begin, end in self.constant:
+            if merged and merged[-1][1] == begin:
+                merged[-1] = (merged[-1][0], end)
+            else:
+                merged.append((begin, end))
+        return bytes(self.data), tuple(blocks), tuple(merged), tuple(self.variable)
+
+
+class _Layout:
+    """What every fixed layout shares: the template and the shape check."""
+
+    _template: bytes
+    _blocks: tuple[tuple[int, int], ...]
+    _constants: tuple[tuple[int, int], ...]
+    _variable: tuple[tuple[int, int], ...]
+    _stamp_offset: int
+
+    @property
+    def size(self) -> int:
+        """Bytes of one serialised message, encapsulation header included."""
+        return len(self._template)
+
+    def padding_ranges(self) -> tuple[tuple[int, int], ...]:
+        """Byte ranges of alignment padding (zero here; unspecified in CDR)."""
+        covered = sorted(self._constants + self._variable)
+        gaps, start = [], 0
+        for begin, end in covered:
+            if begin > start:
+                gaps.append((start, begin))
+            start = max(start, end)
+        return tuple(gaps)
+
+    def matches(self, data: bytes) -> bool:
+        """True if ``data`` has this layout (length and every constant byte)."""
+        if len(data) != len(self._template):
+            return False
+        template = self._template
+        for begin, end in self._blocks:
+            if data[begin:end] != template[begin:end]:
+                break
+        else:
+            return True
+        # Padding bytes carry no information: a sender may leave them non-zero.
+        return all(data[begin:end] == template[begin:end] for begin, end in self._constants)
+
+    def _new(self, stamp_ns: int) -> bytearray:
+        out = bytearray(self._template)
+        sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+        try:
+            _STAMP.pack_into(out, self._stamp_offset, sec, nanosec)
+        except struct.error as exc:
+            raise ValueError(
+                f'stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)'
+            ) from exc
+        return out
+
+    def _stamp_of(self, data: bytes) -> int:
+        sec, nanosec = _STAMP.unpack_from(data, self._stamp_offset)
+        return sec * _NS_PER_S + nanosec
+
+
+def _put_doubles(out: bytearray, offset: int | None, count: int, values, what: str) -> None:
+    if values is None:
+        values = ()
+    array = np.asarray(values, dtype=_DOUBLE)
+    if array.shape != (count,):
+        raise ValueError(f'{what}: expected {count} values, got shape {array.shape}')
+    if count:
+        out[offset : offset + 8 * count] = array.tobytes()
+
+
+def _get_doubles(data: bytes, offset: int | None, count: int) -> np.ndarray:
+    if not count:
+        return np.empty(0)
+    return np.frombuffer(data, dtype=_DOUBLE, count=count, offset=offset)
+
+
+class JointStateLayout(_Layout):
+    """sensor_msgs/JointState with fixed names, frame and sequence lengths.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names, in order.
+    frame_id : str
+        ``header.frame_id``.
+    n_position, n_velocity, n_effort : int
+        Lengths of the three sequences (0: empty).
+    """
+
+    def __init__(
+        self,
+        names,
+        frame_id: str = '',
+        n_position: int = 0,
+        n_velocity: int = 0,
+        n_effort: int = 0,
+    ) -> None:
+        self.names = tuple(names)
+        self.frame_id = frame_id
+        self.counts = (int(n_position), int(n_velocity), int(n_effort))
+        t = _Template()
+        self._stamp_offset = t.stamp()
+        t.string(frame_id)
+        t.uint32(len(self.names))
+        for name in self.names:
+            t.string(name)
+        self._offsets = tuple(t.double_sequence(n) for n in self.counts)
+        self._template, self._blocks, self._constants, self._variable = t.finish()
+
+    def describe(self) -> str:
+        n_pos, n_vel, n_eff = self.counts
+        return (
+            f"JointState frame '{self.frame_id}', names {list(self.names)}, "
+            f'{n_pos} position / {n_vel} velocity / {n_eff} effort'
+        )
+
+    def encode(self, stamp_ns: int, position=None, velocity=None, effort=None) -> bytes:
+        """Serialised message; ``position``/``velocity``/``effort`` of the layout's lengths."""
+        out = self._new(stamp_ns)
+        for offset, count, values, what in zip(
+            self._offsets,
+            self.counts,
+            (position, velocity, effort),
+            ('position', 'velocity', 'effort'),
+            strict=True,
+        ):
+            _put_doubles(out, offset, count, values, what)
+        return bytes(out)
+
+    def decode(self, data: bytes) -> JointStateSample | None:
+        """Stamp and sequences of ``data``, or None if it does not have this layout."""
+        if not self.matches(data):
+            return None
+        pos, vel, eff = (
+            _get_doubles(data, offset, count)
+            for offset, count in zip(self._offsets, self.counts, strict=True)
+        )
+        return JointStateSample(self._stamp_of(data), pos, vel, eff)
+
+
+class PoseStampedLayout(_Layout):
+    """geometry_msgs/PoseStamped with a fixed ``header.frame_id``."""
+
+    def __init__(self, frame_id: str = '') -> None:
+        self.frame_id = frame_id
+        t = _Template()
+        self._stamp_offset = t.stamp()
+        t.string(frame_id)
+        self._pose_offset = t.doubles(7)  # position x y z, orientation x y z w
+        self._template, self._blocks, self._constants, self._variable = t.finish()
+
+    def describe(self) -> str:
+        return f"PoseStamped frame '{self.frame_id}'"
+
+    def encode(self, stamp_ns: int, position_m, quaternion_xyzw) -> bytes:
+        out = self._new(stamp_ns)
+        pose = np.concatenate(
+            (np.asarray(position_m, dtype=_DOUBLE), np.asarray(quaternion_xyzw, dtype=_DOUBLE))
+        )
+        _put_doubles(out, self._pose_offset, 7, pose, 'position_m (3,) + quaternion_xyzw (4,)')
+        return bytes(out)
+
+    def decode(self, data: bytes) -> PoseSample | None:
+        if not self.matches(data):
+            return None
+        pose = _get_doubles(data, self._pose_offset, 7)
+        return PoseSample(self._stamp_of(data), pose[:3], pose[3:])
+
+
+class ClockLayout(_Layout):
+    """rosgraph_msgs/Clock (one builtin_interfaces/Time)."""
+
+    def __init__(self) -> None:
+        t = _Template()
+        self._stamp_offset = t.stamp()
+        self._template, self._blocks, self._constants, self._variable = t.finish()
+
+    def describe(self) -> str:
+        return 'Clock'
+
+    def encode(self, stamp_ns: int) -> bytes:
+        return bytes(self._new(stamp_ns))
+
+    def decode(self, data: bytes) -> int | None:
+        """The clock in ns, or None if ``data`` is not a little-endian Clock."""
+        if not self.matches(data):
+            return None
+        return self._stamp_of(data)
