@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from smc_stewart.benchmarks.tracking import LIMB_CONTROLLERS, piezo_rows, platform_rows
@@ -114,3 +115,22 @@ def test_bench_soak_refuses_a_non_positive_duration(capsys):
 
     assert main(['bench', 'soak', '--minutes', '0']) == 2
     assert '--minutes must be positive' in capsys.readouterr().err
+
+
+def test_tracking_plots_show_every_row_of_a_group(params, tmp_path):
+    from smc_stewart.benchmarks.tracking import run
+    from smc_stewart.benchmarks.tracking_plot import plot_traces, windowed_rms
+
+    traces: dict = {}
+    rows = run(params, ('piezo',), traces=traces)
+    assert {(r.scenario, r.controller) for r in rows} == {
+        (s, c) for s, by in traces['piezo'].items() for c in by
+    }
+    step = traces['piezo']['piezo_step_1nm']['smc_dob']
+    row = next(r for r in rows if r.scenario == 'piezo_step_1nm')
+    # the trace is the row's scored error: the same RMS
+    assert np.sqrt(np.mean(step.error_m**2)) == pytest.approx(row.rms_error_m, rel=1e-12)
+    (path,) = plot_traces(traces, tmp_path / 'plots')
+    assert path.name == 'tracking_piezo.png' and path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    t, rms = windowed_rms(np.arange(100) * 1e-3, np.r_[np.ones(60), -2 * np.ones(40)])
+    assert rms == pytest.approx([1.0, 1.0, 1.0, 2.0, 2.0]) and t[0] == pytest.approx(0.0095)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from smc_stewart.benchmarks.tracking_plot import Trace
 from smc_stewart.core.geometry import PlatformGeometry
 from smc_stewart.core.kinematics import Pose, forward_kinematics
 from smc_stewart.core.params import require_float
@@ -56,7 +57,14 @@ def _piezo_metrics(res, reference: np.ndarray) -> tuple[float, float]:
     return float(np.sqrt(np.mean(error**2))), float(np.abs(error).max())
 
 
-def piezo_rows(params: Mapping[str, Any]) -> list[Row]:
+def _keep(traces, scenario, controller, time_s, error_m, window, move_s=None) -> None:
+    """Store a row's scored error signal in ``traces[scenario][controller]`` (if given)."""
+    if traces is not None:
+        traces.setdefault(scenario, {})[controller] = Trace(time_s[window], error_m, move_s)
+
+
+def piezo_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
+    """The piezo-alone rows; ``traces`` (optional) receives each row's error signal."""
     ts = _period(params)
     t = np.arange(int(round(3.0 / ts))) * ts
     w = 2.0 * np.pi
@@ -68,6 +76,8 @@ def piezo_rows(params: Mapping[str, Any]) -> list[Row]:
     rows.append(
         Row('piezo_sine_1hz', PIEZO_CONTROLLER, *_piezo_metrics(sine, ref), 'piezo extension')
     )
+    _keep(traces, 'piezo_sine_1hz', PIEZO_CONTROLLER, sine.time_s,
+          (ref - sine.piezo_extension_m)[0, sine.window], sine.window)  # fmt: skip
     for name, step_m in (('piezo_step_5nm', 5e-9), ('piezo_step_1nm', 1e-9)):
         n = int(round(2.0 / ts))
         ref = np.full((1, n), PIEZO_BIAS_M)
@@ -78,6 +88,7 @@ def piezo_rows(params: Mapping[str, Any]) -> list[Row]:
         z = res.piezo_extension_m[0]
         before = z[int(round(0.8 / ts)) : int(round(1.0 / ts))].mean()
         error = ((z - before) - (ref[0] - PIEZO_BIAS_M))[res.window]
+        _keep(traces, name, PIEZO_CONTROLLER, res.time_s, error, res.window, (1.0, 1.0 + ts))
         rows.append(
             Row(name, PIEZO_CONTROLLER, float(np.sqrt(np.mean(error**2))),
                 float(np.abs(error).max()), 'piezo step, relative to the level before it')
@@ -85,7 +96,8 @@ def piezo_rows(params: Mapping[str, Any]) -> list[Row]:
     return rows
 
 
-def limb_rows(params: Mapping[str, Any]) -> list[Row]:
+def limb_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
+    """The single-limb sigmoid rows; ``traces`` (optional) receives each row's error."""
     ts = _period(params)
     rows = []
     for name, amplitude in (
@@ -100,10 +112,13 @@ def limb_rows(params: Mapping[str, Any]) -> list[Row]:
         for mode in LIMB_CONTROLLERS:
             res = simulate_limb(params, mode, ref, rate, evaluate_from_s=HOLD_BEFORE_S)
             rows.append(Row(name, mode, *_metrics(res), 'limb tip'))
+            _keep(traces, name, mode, res.time_s, res.error_m[0, res.window], res.window,
+                  (HOLD_BEFORE_S, HOLD_BEFORE_S + MOVE_DURATION_S))  # fmt: skip
     return rows
 
 
-def platform_rows(params: Mapping[str, Any]) -> list[Row]:
+def platform_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
+    """The platform p_x rows; ``traces`` (optional) receives each row's error signal."""
     ts = _period(params)
     geometry = PlatformGeometry.from_params(params)
     limits = TrajectoryLimits.from_params({**params, 'trajectory.min_duration_s': MOVE_DURATION_S})
@@ -127,6 +142,8 @@ def platform_rows(params: Mapping[str, Any]) -> list[Row]:
             lengths = geometry.home_lengths_m + res.tip_position_m.T  # true limb lengths
             fk = forward_kinematics(geometry, lengths, seed=home)
             error = np.linalg.norm(fk.position_m - sample.position_m, axis=-1)[res.window]
+            _keep(traces, name, mode, res.time_s, error, res.window,
+                  (HOLD_BEFORE_S, HOLD_BEFORE_S + move.duration_s))  # fmt: skip
             rows.append(
                 Row(name, mode, float(np.sqrt(np.mean(error**2))), float(error.max()),
                     'platform position (FK of true limb lengths)')
@@ -145,15 +162,18 @@ GROUPS: dict[str, Callable[..., list[Row]]] = {
 }
 
 
-def run(params: Mapping[str, Any], groups=tuple(GROUPS), progress=None) -> list[Row]:
-    """All rows of the chosen groups; ``progress(done, total, name)`` after each group.
+def run(
+    params: Mapping[str, Any], groups=tuple(GROUPS), progress=None, traces: dict | None = None
+) -> list[Row]:
+    """All rows of the chosen groups; ``progress(done, total, name)`` after each group;
+    ``traces`` (optional) receives ``traces[group][scenario][controller]`` error signals.
 
     ``plant.perturbation.*`` (e.g. ``config/presets/plant_errors_plus30.yaml``) changes only
     the true plants, never the controllers' nominal design: the no-retuning case.
     """
     rows: list[Row] = []
     for k, group in enumerate(groups):
-        rows += GROUPS[group](params)
+        rows += GROUPS[group](params, None if traces is None else traces.setdefault(group, {}))
         if progress is not None:
             progress(k + 1, len(groups), group)
     return rows

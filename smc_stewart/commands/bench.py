@@ -42,6 +42,10 @@ def register(subparsers) -> None:
         '--group', action='append', choices=('piezo', 'limb', 'platform'),
         help='only these groups (repeatable; default all)',
     )  # fmt: skip
+    tracking.add_argument(
+        '--plot-dir', type=Path, metavar='DIR',
+        help='also write DIR/tracking_<group>.png: every row\'s error over time',
+    )  # fmt: skip
     tracking.set_defaults(func=run_tracking)
 
     soak = sub.add_parser(
@@ -94,8 +98,19 @@ def run_tracking(args: argparse.Namespace) -> int:
         bar = '#' * int(30 * done / total)
         print(f'  [{bar:<30}] {done}/{total} groups ({group} done)', file=sys.stderr)
 
-    rows = run(params, groups, progress=progress)
+    traces: dict | None = {} if args.plot_dir else None
+    rows = run(params, groups, progress=progress, traces=traces)
     print(json.dumps([row.to_json() for row in rows], indent=2))
+    if traces is not None:
+        from smc_stewart.benchmarks.tracking_plot import plot_traces
+
+        try:
+            written = plot_traces(traces, args.plot_dir)
+        except OSError as exc:
+            print(f'bench tracking: cannot write the plots: {exc}', file=sys.stderr)
+            return 1
+        for path in written:
+            print(f'plot: {path}', file=sys.stderr)
     return 0
 
 
