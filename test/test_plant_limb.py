@@ -181,3 +181,56 @@ def test_environment_contact_pushes_back_on_the_tip(params):
     assert 0.0 < z_contact < z_free
     # series springs: the environment takes the share K_p / (K_p + K_ext) of the free stroke
     assert z_contact == pytest.approx(z_free * 8.0 / 12.0, rel=0.15)
+
+
+def test_perturbation_scales_may_differ_per_limb(params):
+    nominal = DualStageLimbPlant.from_params(params, n_limbs=2, period_s=1e-3)
+    params['plant.perturbation.mass_scale'] = [1.0, 2.0]
+    params['plant.perturbation.friction_scale'] = [1.0, 0.5]
+    params['plant.perturbation.piezo_gain_scale'] = [1.0, 1.3]
+    plant = DualStageLimbPlant.from_params(params, n_limbs=2, period_s=1e-3)
+    screw, friction = BallScrewParams.from_params(params), LuGreParams.from_params(params)
+    assert plant._mass.tolist() == [screw.reflected_mass_kg, 2.0 * screw.reflected_mass_kg]
+    assert plant.friction.coulomb_n.tolist() == [friction.coulomb_n, 0.5 * friction.coulomb_n]
+    t_em = nominal.piezo_params.transducer_n_per_v
+    assert plant.piezo_params.transducer_n_per_v.tolist() == [t_em, 1.3 * t_em]
+    for _ in range(200):
+        for p in (nominal, plant):
+            p.step(np.full(2, 0.05), np.full(2, 50.0))
+    # limb 1 of the nominal-scale plant moves as the nominal one; limb 2 (twice the mass,
+    # half the friction, 30 % more piezo gain) differently
+    assert plant.macro_position_m[0] == pytest.approx(nominal.macro_position_m[0], rel=1e-9)
+    assert plant.piezo_extension_m[0] == pytest.approx(nominal.piezo_extension_m[0], rel=1e-9)
+    assert plant.piezo_extension_m[1] > 1.1 * nominal.piezo_extension_m[1]
+    assert plant.macro_position_m[1] != pytest.approx(nominal.macro_position_m[1], rel=1e-3)
+
+
+def test_uniform_perturbation_scales_stay_scalars(params):
+    params['plant.perturbation.friction_scale'] = [1.3] * 6
+    plant = DualStageLimbPlant.from_params(params, n_limbs=6, period_s=1e-3)
+    assert isinstance(plant.friction.coulomb_n, float)
+    assert plant.friction.coulomb_n == pytest.approx(1.3 * params['plant.friction.coulomb_n'])
+
+
+@pytest.mark.parametrize(
+    ('key', 'value', 'message'),
+    [
+        ('mass_scale', [1.0, 1.1, 1.2], 'has 3 values: expected 2'),
+        ('friction_scale', [1.0, -0.1], 'must be >= 0.0'),
+        ('piezo_gain_scale', [0.0, 1.0], 'must be >= 0.01'),
+    ],
+)
+def test_bad_per_limb_perturbation_is_refused(params, key, value, message):
+    params[f'plant.perturbation.{key}'] = value
+    with pytest.raises(ConfigError, match=rf'plant\.perturbation\.{key}.*{message}'):
+        DualStageLimbPlant.from_params(params, n_limbs=2, period_s=1e-3)
+
+
+def test_tip_noise_is_one_draw_per_reading_of_the_seeded_generator(params):
+    plant = DualStageLimbPlant.from_params(params, n_limbs=3, period_s=1e-3, seed=11)
+    rng = np.random.default_rng(11)
+    std, res = params['sensors.tip_noise_std_m'], params['sensors.tip_resolution_m']
+    tip = np.array([1.0e-6, -2.0e-6, 3.3e-6])
+    for _ in range(600):  # more than one block of pre-drawn noise
+        expected = np.round((tip + rng.normal(0.0, std, 3)) / res) * res
+        assert np.array_equal(plant._sensors.tip(tip), expected)

@@ -81,6 +81,9 @@ class SmcDisturbanceObserver:
         self._ad, self._bd = model.discretise(period_s)
         self._bd_col = self._bd.reshape(2, 1)
         self._smc = DiscreteSmc(gains, period_s, n, None, None)
+        # 0-d arrays: numpy combines them with (n,) arrays faster than Python floats.
+        self._input_gain = np.array(model.input_gain)
+        self._alpha = np.array(alpha)
         self.reset()
 
     def reset(self, position_m: np.ndarray | float = 0.0, input_u: np.ndarray | float = 0.0):
@@ -115,8 +118,8 @@ class SmcDisturbanceObserver:
         Returns its position, the one-step prediction of ``x(k)`` (m, shape (n,)); call
         :meth:`correct` with the measurement next.
         """
-        force = self.model.input_gain * applied_input - self.estimate_n
-        state = self._ad @ self.state
+        force = self._input_gain * applied_input - self.estimate_n
+        state = np.dot(self._ad, self.state)  # = self._ad @ self.state, a cheaper call
         state += self._bd_col * force
         self.state = state
         return state[0]
@@ -131,11 +134,12 @@ class SmcDisturbanceObserver:
         """Nominal-model position after applying ``inputs`` in turn (one per period), with the
         disturbance held at its estimate; a predictor for the delayed loop (m, shape (n,))."""
         state = self.state
-        m = self.model
         for u in inputs:
-            state = self._ad @ state + self._bd_col * (m.input_gain * u - self.estimate_n)
+            state = np.dot(self._ad, state) + self._bd_col * (
+                self._input_gain * u - self.estimate_n
+            )
         return state[0]
 
     def compensation(self) -> np.ndarray:
         """``alpha F_d_hat / b_N`` (input units), the term added to the control (4.9)."""
-        return self.alpha * self.estimate_n / self.model.input_gain
+        return self._alpha * self.estimate_n / self._input_gain

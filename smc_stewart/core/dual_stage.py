@@ -259,6 +259,13 @@ class DualStageController:
             self._macro_obs = None
             self._micro_obs = None
         self._force_obs = ForceObserver(cfg.piezo, cfg.force_observer, period_s, n)
+        # Per-tick constants as 0-d arrays: numpy combines them with (n,) arrays faster than
+        # Python floats (same values and roundings).
+        self._period_0d = np.array(period_s)
+        self._centre_0d = np.array(cfg.centre_m)
+        self._feedforward_lead_s = np.array((cfg.transport_delay_samples + 1) * period_s)
+        self._micro_stiffness = np.array(cfg.micro_model.stiffness_n_per_m)
+        self._micro_input_gain = np.array(cfg.micro_model.input_gain)
         # Between encoder counts (SMC modes; encoder_estimate.py). The tip-aided estimate
         # needs the piezo loop, so the single-stage mode falls back to the interval one.
         self._encoder_estimate = None
@@ -337,7 +344,7 @@ class DualStageController:
         self.ticks = 0
 
     def _rate(self, prev: np.ndarray | None, now: np.ndarray) -> np.ndarray:
-        return np.zeros(self.n) if prev is None else (now - prev) / self.period_s
+        return np.zeros(self.n) if prev is None else (now - prev) / self._period_0d
 
     def step(
         self,
@@ -384,7 +391,7 @@ class DualStageController:
         self._force_obs.update(z_meas, applied_v)
 
         if self.dual:
-            y1, y1_rate, target = qm, macro_rate, r - cfg.centre_m
+            y1, y1_rate, target = qm, macro_rate, r - self._centre_0d
         elif cfg.single_stage_feedback == 'tip':
             y1, y1_rate, target = tip, tip_rate, r
         else:
@@ -423,11 +430,9 @@ class DualStageController:
         (the macro observer smooths the encoder quantisation), the reference by its rate:
         ``v_ff = k_N (r(k + d + 1) - q1_hat(k + d + 1)) / T_N``.
         """
-        ahead = self.cfg.transport_delay_samples + 1
         q1_hat = self._macro_obs.predict_position(self._current_line.in_flight() + [current])
-        z_ff = r + ahead * self.period_s * rd - q1_hat
-        um = self.cfg.micro_model
-        return um.stiffness_n_per_m * z_ff / um.input_gain
+        z_ff = r + self._feedforward_lead_s * rd - q1_hat  # lead (d + 1) T_s
+        return self._micro_stiffness * z_ff / self._micro_input_gain
 
     def diagnostics(self) -> dict[str, Any]:
         """Plain-python snapshot: observer estimates, force estimate, saturations, piezo use."""

@@ -28,8 +28,9 @@ Physical limits: the current is clipped to ``+/- current_limit_a``, the voltage 
 amplifier range; at an end stop the nut stops dead (counted in ``end_stop_hits``).
 
 The true plant may deviate from the nominal configuration through ``plant.perturbation.*``
-(``mass_scale``, ``friction_scale``, ``piezo_gain_scale``, each default 1): controllers are
-built from the nominal values only (thesis Sec. 1.4: design on nominal parameters).
+(``mass_scale``, ``friction_scale``, ``piezo_gain_scale``, each default 1; one value for all
+limbs or one per limb, e.g. a Monte Carlo batch of plants): controllers are built from the
+nominal values only (thesis Sec. 1.4: design on nominal parameters).
 """
 
 from __future__ import annotations
@@ -40,12 +41,20 @@ from typing import Any
 import numpy as np
 
 from smc_stewart.core.ball_screw import BallScrewParams
-from smc_stewart.core.lugre import LuGreParams, lugre_force, lugre_substep
+from smc_stewart.core.lugre import LuGreParams, LuGreSubstep, lugre_force
 from smc_stewart.core.params import require_array, require_float, require_int
 from smc_stewart.core.piezo import PiezoParams, PiezoStack, environment_force
 from smc_stewart.core.sensors import LimbSensors, SensorParams
 
 __all__ = ['DualStageLimbPlant']
+
+
+def _scale(
+    params: Mapping[str, Any], key: str, shape: tuple[int], min_value: float
+) -> float | np.ndarray:
+    """A ``plant.perturbation.*`` scale: one number for all limbs (a float) or one per limb."""
+    scale = require_array(params, key, 1.0, shape=shape, min_value=min_value)
+    return float(scale[0]) if np.all(scale == scale[0]) else scale
 
 
 class DualStageLimbPlant:
@@ -66,6 +75,8 @@ class DualStageLimbPlant:
         Contact (4.17) against the tip beyond ``environment_contact_m`` (0 disables).
     environment_contact_m : float or ndarray (n,)
         Tip position where the contact begins (m).
+    mass_kg : float or ndarray (n,), optional
+        True reflected mass of the macro stage (default ``screw.reflected_mass_kg``).
     seed : int
         Seed of the tip-sensor noise.
     """
@@ -82,7 +93,7 @@ class DualStageLimbPlant:
         environment_stiffness_n_per_m: np.ndarray | float = 0.0,
         environment_damping_n_s_per_m: np.ndarray | float = 0.0,
         environment_contact_m: np.ndarray | float = 0.0,
-        mass_kg: float | None = None,
+        mass_kg: np.ndarray | float | None = None,
         seed: int = 0,
     ):
         self.n = n_limbs
@@ -93,8 +104,19 @@ class DualStageLimbPlant:
         self.friction = friction
         self._h = period_s / substeps
         self._mass = screw.reflected_mass_kg if mass_kg is None else mass_kg
-        self._km = screw.force_constant_n_per_a
         self._half_stroke = 0.5 * screw.stroke_m
+        # Per-tick constants as 0-d arrays: numpy combines them with (n,) arrays faster than
+        # Python floats (same values and roundings).
+        self._km = np.array(screw.force_constant_n_per_a)
+        self._current_limit_a = np.array(screw.current_limit_a)
+        self._minus_current_limit_a = np.array(-screw.current_limit_a)
+        self._voltage_min_v = np.array(piezo.voltage_min_v)
+        self._voltage_max_v = np.array(piezo.voltage_max_v)
+        self._tip_mass_kg = np.array(piezo.mass_kg)
+        self._h_0d = np.array(self._h)
+        self._inv_period = np.array(1.0 / period_s)
+        self._no_force = np.zeros(n_limbs)
+        self._lugre = LuGreSubstep(friction, self._mass, self._h)
         self._env_k = np.broadcast_to(np.asarray(environment_stiffness_n_per_m, float), (n_limbs,))
         self._env_b = np.broadcast_to(np.asarray(environment_damping_n_s_per_m, float), (n_limbs,))
         self._env_x0 = np.broadcast_to(np.asarray(environment_contact_m, float), (n_limbs,))
@@ -119,13 +141,11 @@ class DualStageLimbPlant:
         """
         if period_s is None:
             period_s = 1.0 / require_float(params, 'rate_hz', min_value=0.0, min_inclusive=False)
-        mass_scale = require_float(params, 'plant.perturbation.mass_scale', 1.0, min_value=0.01)
-        fric_scale = require_float(params, 'plant.perturbation.friction_scale', 1.0, min_value=0.0)
-        gain_scale = require_float(
-            params, 'plant.perturbation.piezo_gain_scale', 1.0, min_value=0.01
-        )
-        screw = BallScrewParams.from_params(params)
         shape = (n_limbs,)
+        mass_scale = _scale(params, 'plant.perturbation.mass_scale', shape, 0.01)
+        fric_scale = _scale(params, 'plant.perturbation.friction_scale', shape, 0.0)
+        gain_scale = _scale(params, 'plant.perturbation.piezo_gain_scale', shape, 0.01)
+        screw = BallScrewParams.from_params(params)
         return cls(
             piezo=PiezoParams.from_params(params).scaled(gain_scale),
             screw=screw,
@@ -155,13 +175,10 @@ class DualStageLimbPlant:
         self._a1 = np.zeros(n)
         self._bristle = np.zeros(n)
         self._rate = np.zeros(n)
-        self._friction_n = np.zeros(n)
+        self._friction_state = (self._v1, self._bristle, self._rate)
         self._current_a = np.zeros(n)
         self._external_n = np.zeros(n)
-        self._piezo.state[:] = 0.0
-        self._piezo.u_h_v[:] = 0.0
-        self._piezo.q_c[:] = 0.0
-        self._piezo.voltage_v[:] = 0.0
+        self._piezo.reset()
         self.end_stop_hits = np.zeros(n, dtype=int)
         self.current_clip_count = np.zeros(n, dtype=int)
         self.voltage_clip_count = np.zeros(n, dtype=int)
@@ -186,36 +203,30 @@ class DualStageLimbPlant:
             extension, ``F_ext`` of (3.11)), e.g. from
             :func:`~smc_stewart.core.platform_load.limb_forces_from_wrench`.
         """
-        limit = self.screw.current_limit_a
+        limit = self._current_limit_a
         i_cmd = np.asarray(current_a, dtype=float)
         self.current_clip_count += np.abs(i_cmd) > limit
-        i = np.minimum(np.maximum(i_cmd, -limit), limit)
+        i = np.minimum(np.maximum(i_cmd, self._minus_current_limit_a), limit)
         v_cmd = np.asarray(voltage_v, dtype=float)
         pz = self._piezo
-        p = self.piezo_params
-        self.voltage_clip_count += (v_cmd < p.voltage_min_v) | (v_cmd > p.voltage_max_v)
+        self.voltage_clip_count += (v_cmd < self._voltage_min_v) | (v_cmd > self._voltage_max_v)
         pz.set_voltage(v_cmd)
-        f_ext = (
-            np.zeros(self.n) if external_force_n is None else np.asarray(external_force_n, float)
-        )
+        f_ext = self._no_force if external_force_n is None else np.asarray(external_force_n, float)
         self._current_a = i
         drive = self._km * i
-        h = self._h
-        m_p = p.mass_kg
+        h = self._h_0d
         kc = self._kc_row
         q1, v1, zeta, rate, a1 = self._q1, self._v1, self._bristle, self._rate, self._a1
-        mass = self._mass
-        fr = self.friction
+        lugre = self._lugre
         # The tip mass rides on the nut: its inertial force m_p * q1dd (5.4) is held over the
         # period at the nut's mean acceleration of the previous period (it is ~1e-4 N).
-        f_tip = f_ext + m_p * a1
+        f_tip = f_ext + self._tip_mass_kg * a1
         v_start = v1
         for _ in range(self.substeps):
             # piezo internal force F_p - k_p z - c_p zdot acts on the tip, its reaction on the nut
+            # (np.dot(kc, state) = kc @ state, a cheaper call)
             f_p = pz.force_n()
-            v1, zeta, rate = lugre_substep(
-                fr, mass, v1, zeta, rate, drive - (f_p - kc @ pz.state), h
-            )
+            v1, zeta, rate = lugre(v1, zeta, rate, drive - (f_p - np.dot(kc, pz.state)))
             q1 = q1 + h * v1
             if self._env_on:
                 tip = q1 + pz.state[0]
@@ -225,15 +236,18 @@ class DualStageLimbPlant:
                 pz.substep(f_tip + np.where(tip > self._env_x0, np.maximum(env, 0.0), 0.0), f_p)
             else:
                 pz.substep(f_tip, f_p)
-        a1 = (v1 - v_start) * (1.0 / self.period_s)
-        self._q1, self._v1, self._bristle, self._rate, self._a1 = q1, v1, zeta, rate, a1
-        self._friction_n = lugre_force(fr, v1, zeta, rate)
+        self._a1 = (v1 - v_start) * self._inv_period
+        self._v1, self._bristle, self._rate = v1, zeta, rate
+        # friction of the last sub-step, evaluated when asked (friction_force_n)
+        self._friction_state = (v1, zeta, rate)
         self._external_n = f_ext
-        hit = np.abs(self._q1) > self._half_stroke
-        if np.any(hit):
-            self._q1 = np.clip(self._q1, -self._half_stroke, self._half_stroke)
-            self._v1 = np.where(hit, 0.0, self._v1)
+        # one reduction per tick (fmax skips NaN like the comparison below does)
+        if np.fmax.reduce(np.abs(q1)) > self._half_stroke:
+            hit = np.abs(q1) > self._half_stroke
+            q1 = np.clip(q1, -self._half_stroke, self._half_stroke)
+            self._v1 = np.where(hit, 0.0, v1)
             self.end_stop_hits += hit
+        self._q1 = q1
         self.time_s += self.period_s
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
@@ -262,7 +276,7 @@ class DualStageLimbPlant:
     @property
     def friction_force_n(self) -> np.ndarray:
         """LuGre friction force of the last sub-step (N)."""
-        return self._friction_n.copy()
+        return lugre_force(self.friction, *self._friction_state)
 
     @property
     def applied_current_a(self) -> np.ndarray:

@@ -45,6 +45,7 @@ class EncoderIntervalEstimate:
             raise ValueError(f'encoder resolution must be positive, got {resolution_m!r} m')
         self.resolution_m = float(resolution_m)
         self.n = n
+        self._resolution_0d = np.array(self.resolution_m)  # faster with (n,) than a float
         self.position_m = np.zeros(n)
 
     def reset(self, encoder_m: np.ndarray | float) -> np.ndarray:
@@ -56,7 +57,8 @@ class EncoderIntervalEstimate:
     def update(self, encoder_m: np.ndarray, predicted_m: np.ndarray) -> np.ndarray:
         """The prediction ``predicted_m`` clipped to ``[encoder_m, encoder_m + q]`` (m)."""
         low = np.asarray(encoder_m, float)
-        self.position_m = np.clip(predicted_m, low, low + self.resolution_m)
+        # = np.clip(predicted_m, low, low + q), without its wrapper
+        self.position_m = np.minimum(np.maximum(predicted_m, low), low + self._resolution_0d)
         return self.position_m
 
 
@@ -113,6 +115,12 @@ class TipAidedNutEstimate:
         self._static_m_per_v = piezo_model.static_gain_m_per_input()
         self._widen_m = float(drift_m_per_s) * period_s
         self._margin_m = float(margin_m)
+        # 0-d arrays for the per-tick update: faster with (n,) arrays than Python floats
+        self._widen_0d = np.array(self._widen_m)
+        self._margin_0d = np.array(self._margin_m)
+        self._resolution_0d = np.array(self.resolution_m)
+        self._high_margin_0d = np.array(self.resolution_m + self._margin_m)
+        self._half = np.array(0.5)
         self.reset(0.0, 0.0, 0.0)
 
     def reset(
@@ -138,20 +146,21 @@ class TipAidedNutEstimate:
     ) -> np.ndarray:
         """Advance the piezo model with the voltage that acted over ``[k-1, k]`` and return
         the nut estimate at ``k`` (m, shape (n,)) from the count and the tip reading."""
-        state = self._ad @ self.model_state
+        state = np.dot(self._ad, self.model_state)  # = self._ad @ self.model_state, cheaper
         state += self._bd_col * applied_voltage_v
         self.model_state = state
         s = tip_m - state[0]
         low_count = encoder_m - s
-        low = np.maximum(self.offset_low_m - self._widen_m, low_count - self._margin_m)
-        high = np.minimum(
-            self.offset_high_m + self._widen_m, low_count + (self.resolution_m + self._margin_m)
-        )
+        low = np.maximum(self.offset_low_m - self._widen_0d, low_count - self._margin_0d)
+        high = np.minimum(self.offset_high_m + self._widen_0d, low_count + self._high_margin_0d)
         contradicted = low > high
         if contradicted.any():
-            middle = 0.5 * (low + high)
+            middle = self._half * (low + high)
             low = np.where(contradicted, middle, low)
             high = np.where(contradicted, middle, high)
         self.offset_low_m, self.offset_high_m = low, high
-        self.position_m = np.clip(s + 0.5 * (low + high), encoder_m, encoder_m + self.resolution_m)
+        # = np.clip(estimate, encoder_m, encoder_m + q), without its wrapper
+        self.position_m = np.minimum(
+            np.maximum(s + self._half * (low + high), encoder_m), encoder_m + self._resolution_0d
+        )
         return self.position_m

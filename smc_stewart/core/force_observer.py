@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from smc_stewart.core.disturbance_observer import NominalModel, SmcDisturbanceObserver
-from smc_stewart.core.hysteresis import hysteresis_increment
+from smc_stewart.core.hysteresis import HysteresisIncrement
 from smc_stewart.core.piezo import PiezoParams
 from smc_stewart.core.smc import SmcGains
 
@@ -45,6 +45,10 @@ class ForceObserver:
             piezo.transducer_n_per_v,
         )
         self._obs = SmcDisturbanceObserver(model, gains, 1.0, period_s, n)
+        self._increment = HysteresisIncrement(piezo.capacitance_f, piezo.hysteresis)
+        # 0-d arrays: numpy combines them with (n,) arrays faster than Python floats.
+        self._capacitance_f = np.array(piezo.capacitance_f)
+        self._transducer = np.array(piezo.transducer_n_per_v)
         self.reset()
 
     def reset(self) -> None:
@@ -67,20 +71,15 @@ class ForceObserver:
         applied_voltage_v : ndarray, shape (n,)
             Voltage that acted over ``[k-1, k]`` (V).
         """
-        p = self.piezo
-        r = p.capacitance_f * (applied_voltage_v - self._u_in) + p.transducer_n_per_v * (
-            extension_m - self._x
-        )
-        self._u_h = self._u_h + hysteresis_increment(
-            r, self._u_h, self._q, p.capacitance_f, p.hysteresis
-        )
+        c_e, t_em = self._capacitance_f, self._transducer
+        r = c_e * (applied_voltage_v - self._u_in) + t_em * (extension_m - self._x)
+        self._u_h = self._u_h + self._increment(r, self._u_h, self._q)
         self._u_in = applied_voltage_v
         self._x = extension_m
-        self._q = p.capacitance_f * (applied_voltage_v - self._u_h) + p.transducer_n_per_v * (
-            extension_m
-        )
-        self.piezo_voltage_v = applied_voltage_v - self._u_h  # u_p (3.6)
-        return self._obs.update(extension_m, self.piezo_voltage_v)
+        u_p = applied_voltage_v - self._u_h  # (3.6)
+        self._q = c_e * u_p + t_em * extension_m
+        self.piezo_voltage_v = u_p
+        return self._obs.update(extension_m, u_p)
 
     @property
     def estimate_n(self) -> np.ndarray:

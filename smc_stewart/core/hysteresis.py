@@ -39,7 +39,12 @@ import numpy as np
 
 from smc_stewart.core.params import ConfigError, require_float
 
-__all__ = ['HysteresisParams', 'hysteresis_increment', 'quasi_static_loop_width']
+__all__ = [
+    'HysteresisIncrement',
+    'HysteresisParams',
+    'hysteresis_increment',
+    'quasi_static_loop_width',
+]
 
 
 @dataclass(frozen=True)
@@ -104,17 +109,8 @@ def hysteresis_increment(
 ) -> np.ndarray:
     """Increment of the hysteresis voltage for a driving charge increment, (3.12)-(3.14).
 
-    Along a monotone increment ``delta`` of ``u_h`` (sign ``s``), (3.12)-(3.14) give
-    ``dw / du_h = a_h - b_h - alpha_h s w`` for ``w = a_h u_h - q``, so ``w`` relaxes
-    exponentially to ``w_ss = s (a_h - b_h) / alpha_h`` and the driving charge consumed is
-
-    .. math::
-
-        r(\\delta) = (C_e + a_h) \\delta + (1 - e^{-\\alpha_h |\\delta|}) (w_0 - w_{ss})
-
-    which is solved for ``delta`` by Newton's method (``r`` is strictly increasing in
-    ``delta`` for valid parameters). The update is exact for any increment size (the model is
-    rate independent), so coarse sub-steps cannot overshoot a branch.
+    One call of :class:`HysteresisIncrement` (which see); loops that step every period hold
+    one of those instead.
 
     Parameters
     ----------
@@ -131,25 +127,69 @@ def hysteresis_increment(
     ndarray, shape (n,)
         ``du_h`` (V).
     """
-    r = drive_charge_c
-    alpha = hp.alpha_per_v
-    if alpha == 0.0:
-        return r / (capacitance_f + hp.b_f)
-    sign = np.sign(r)
-    alpha_s = alpha * sign
-    w0 = hp.a_f * u_h_v - q_c
-    delta = r / ((capacitance_f + hp.b_f) + alpha_s * w0)
-    if np.max(np.abs(delta)) * alpha < EXPLICIT_LIMIT:
-        return delta  # first-order guess already exact to O((alpha delta)^2) ~ 1e-8
-    # w0 - w_ss with w_ss = s (a - b) / alpha
-    offset = w0 - sign * ((hp.a_f - hp.b_f) / alpha)
-    slope = capacitance_f + hp.a_f
-    for _ in range(NEWTON_ITERATIONS):
-        decay = np.exp(-np.abs(alpha * delta))
-        delta = delta - (slope * delta + offset - decay * offset - r) / (
-            slope + alpha_s * decay * offset
-        )
-    return delta
+    return HysteresisIncrement(capacitance_f, hp)(drive_charge_c, u_h_v, q_c)
+
+
+class HysteresisIncrement:
+    """``du_h`` for a driving charge increment, (3.12)-(3.14), with the constants prepared.
+
+    Along a monotone increment ``delta`` of ``u_h`` (sign ``s``), (3.12)-(3.14) give
+    ``dw / du_h = a_h - b_h - alpha_h s w`` for ``w = a_h u_h - q``, so ``w`` relaxes
+    exponentially to ``w_ss = s (a_h - b_h) / alpha_h`` and the driving charge consumed is
+
+    .. math::
+
+        r(\\delta) = (C_e + a_h) \\delta + (1 - e^{-\\alpha_h |\\delta|}) (w_0 - w_{ss})
+
+    which is solved for ``delta`` by Newton's method (``r`` is strictly increasing in
+    ``delta`` for valid parameters). The update is exact for any increment size (the model is
+    rate independent), so coarse sub-steps cannot overshoot a branch.
+
+    Parameters
+    ----------
+    capacitance_f : float
+        ``C_e`` (F).
+    hp : HysteresisParams
+    """
+
+    def __init__(self, capacitance_f: float, hp: HysteresisParams):
+        alpha = hp.alpha_per_v
+        self.capacitance_f = capacitance_f
+        self.hp = hp
+        self._alpha = alpha
+        # 0-d arrays: numpy combines them with an (n,) array faster than Python floats
+        # (no scalar conversion per operation); the values and roundings are the same.
+        self._alpha_0d = np.array(alpha)
+        self._minus_alpha = np.array(-alpha)
+        self._a_f = np.array(hp.a_f)
+        self._branch_cap = np.array(capacitance_f + hp.b_f)  # C_e + b_h
+        self._slope = np.array(capacitance_f + hp.a_f)  # C_e + a_h
+        self._w_ss = np.array((hp.a_f - hp.b_f) / alpha) if alpha else None
+
+    def __call__(self, drive_charge_c: np.ndarray, u_h_v: np.ndarray, q_c: np.ndarray):
+        """``du_h`` (V) for ``r`` = ``drive_charge_c`` (C) at ``u_h_v`` (V), ``q_c`` (C)."""
+        r = drive_charge_c
+        if self._alpha == 0.0:
+            return r / self._branch_cap
+        sign = np.sign(r)
+        alpha_s = self._alpha_0d * sign
+        w0 = self._a_f * u_h_v - q_c
+        delta = r / (self._branch_cap + alpha_s * w0)
+        abs_delta = np.abs(delta)
+        if np.maximum.reduce(abs_delta) * self._alpha < EXPLICIT_LIMIT:
+            return delta  # first-order guess already exact to O((alpha delta)^2) ~ 1e-8
+        # w0 - w_ss with w_ss = s (a - b) / alpha
+        offset = w0 - sign * self._w_ss
+        slope = self._slope
+        for iteration in range(NEWTON_ITERATIONS):
+            if iteration:
+                abs_delta = np.abs(delta)
+            # exp(-|alpha delta|) with alpha > 0: the same rounding as exp(-abs(alpha * delta))
+            decay = np.exp(abs_delta * self._minus_alpha)
+            delta = delta - (slope * delta + offset - decay * offset - r) / (
+                slope + alpha_s * decay * offset
+            )
+        return delta
 
 
 def quasi_static_loop_width(

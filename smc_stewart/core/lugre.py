@@ -27,7 +27,13 @@ import numpy as np
 
 from smc_stewart.core.params import ConfigError, require_float
 
-__all__ = ['LuGreParams', 'lugre_force', 'lugre_substep', 'steady_state_friction']
+__all__ = [
+    'LuGreParams',
+    'LuGreSubstep',
+    'lugre_force',
+    'lugre_substep',
+    'steady_state_friction',
+]
 
 
 @dataclass(frozen=True)
@@ -40,10 +46,11 @@ class LuGreParams:
         Bristle stiffness (N/m).
     sigma1_n_s_per_m : float
         Bristle damping (N s/m).
-    sigma2_n_s_per_m : float
+    sigma2_n_s_per_m : float or ndarray (n,)
         Viscous friction (N s/m).
-    coulomb_n, static_n : float
-        Coulomb level ``F_c`` and break-away (static) level ``F_s >= F_c`` (N).
+    coulomb_n, static_n : float or ndarray (n,)
+        Coulomb level ``F_c`` and break-away (static) level ``F_s >= F_c`` (N); arrays
+        (one value per limb) only after :meth:`scaled` per limb.
     stribeck_velocity_m_s : float
         ``v_s`` (m/s).
     """
@@ -74,8 +81,12 @@ class LuGreParams:
             )
         return lp
 
-    def scaled(self, friction_scale: float) -> LuGreParams:
-        """A copy with every force level and the viscous term scaled (robustness studies)."""
+    def scaled(self, friction_scale: float | np.ndarray) -> LuGreParams:
+        """A copy with every force level and the viscous term scaled (robustness studies).
+
+        ``friction_scale`` may be one value per limb (ndarray (n,)): ``sigma_2``, ``F_c`` and
+        ``F_s`` are then arrays that the step functions broadcast over the limbs.
+        """
         return LuGreParams(
             self.sigma0_n_per_m,
             self.sigma1_n_s_per_m,
@@ -106,7 +117,7 @@ def lugre_substep(
     applied_force_n: np.ndarray,
     h_s: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One sub-step of ``m vdot = F - F_f`` with LuGre friction.
+    """One sub-step of ``m vdot = F - F_f`` with LuGre friction (:class:`LuGreSubstep`).
 
     Parameters
     ----------
@@ -126,6 +137,14 @@ def lugre_substep(
     -------
     velocity_m_s, bristle_m, relax_rate_per_s : ndarray, shape (n,)
         At the end of the sub-step.
+    """
+    return LuGreSubstep(lp, mass_kg, h_s)(
+        velocity_m_s, bristle_m, relax_rate_per_s, applied_force_n
+    )
+
+
+class LuGreSubstep:
+    """Sub-steps of ``m vdot = F - F_f`` with LuGre friction, for a fixed mass and step.
 
     Notes
     -----
@@ -133,14 +152,49 @@ def lugre_substep(
     implicit). Bristles: backward Euler of ``zdot = v+ - r+ z``, i.e.
     ``z+ = (z + h v+) / (1 + h r+)``: unconditionally stable, monotone, and exact in steady
     sliding (``z -> g(v) sgn(v) / sigma_0``).
+
+    Parameters
+    ----------
+    lp : LuGreParams
+    mass_kg : float or ndarray (n,)
+    h_s : float
+        Sub-step (s).
     """
-    s0, s1 = lp.sigma0_n_per_m, lp.sigma1_n_s_per_m
-    v_new = (
-        mass_kg * velocity_m_s + h_s * (applied_force_n - (s0 - s1 * relax_rate_per_s) * bristle_m)
-    ) / (mass_kg + h_s * (s1 + lp.sigma2_n_s_per_m))
-    rate = (s0 / lp.stribeck_n(v_new)) * np.abs(v_new)
-    z_new = (bristle_m + h_s * v_new) / (1.0 + h_s * rate)
-    return v_new, z_new, rate
+
+    def __init__(self, lp: LuGreParams, mass_kg: np.ndarray | float, h_s: float):
+        self.lp = lp
+        self.h_s = h_s
+        # 0-d arrays (or per-limb arrays): numpy combines them with an (n,) array faster than
+        # Python floats; the values and roundings are those of the formulas above.
+        const = np.asarray
+        self._mass = const(mass_kg, dtype=float)
+        self._h = const(h_s, dtype=float)
+        self._s0 = const(lp.sigma0_n_per_m, dtype=float)
+        self._s1 = const(lp.sigma1_n_s_per_m, dtype=float)
+        self._denominator = const(mass_kg + h_s * (lp.sigma1_n_s_per_m + lp.sigma2_n_s_per_m))
+        self._inv_vs = const(1.0 / lp.stribeck_velocity_m_s, dtype=float)
+        self._fc = const(lp.coulomb_n, dtype=float)
+        self._fs_minus_fc = const(lp.static_n - lp.coulomb_n, dtype=float)
+        self._one = const(1.0)
+
+    def __call__(
+        self,
+        velocity_m_s: np.ndarray,
+        bristle_m: np.ndarray,
+        relax_rate_per_s: np.ndarray,
+        applied_force_n: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(velocity_m_s, bristle_m, relax_rate_per_s)`` at the end of the sub-step."""
+        h = self._h
+        v_new = (
+            self._mass * velocity_m_s
+            + h * (applied_force_n - (self._s0 - self._s1 * relax_rate_per_s) * bristle_m)
+        ) / self._denominator
+        ratio = v_new * self._inv_vs
+        stribeck_n = self._fc + self._fs_minus_fc * np.exp(-(ratio * ratio))  # g(v)
+        rate = (self._s0 / stribeck_n) * np.abs(v_new)
+        z_new = (bristle_m + h * v_new) / (self._one + h * rate)
+        return v_new, z_new, rate
 
 
 def lugre_force(

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from smc_stewart.core.hysteresis import HysteresisParams, hysteresis_increment
+from smc_stewart.core.hysteresis import HysteresisIncrement, HysteresisParams
 from smc_stewart.core.params import ConfigError, require_float
 
 __all__ = ['PiezoParams', 'PiezoStack', 'environment_force', 'zoh_second_order']
@@ -74,8 +74,8 @@ class PiezoParams:
     ----------
     mass_kg, damping_n_s_per_m, stiffness_n_per_m : float
         ``m_p``, ``c_p``, ``k_p`` of (3.11).
-    transducer_n_per_v : float
-        ``T_em`` (N/V), (3.9)-(3.10).
+    transducer_n_per_v : float or ndarray (n,)
+        ``T_em`` (N/V), (3.9)-(3.10); an array only after :meth:`scaled` per stack.
     capacitance_f : float
         ``C_e`` (F), (3.8).
     hysteresis : HysteresisParams
@@ -119,8 +119,12 @@ class PiezoParams:
             voltage_max_v=vmax,
         )
 
-    def scaled(self, gain_scale: float = 1.0) -> PiezoParams:
-        """A copy with ``T_em`` multiplied by ``gain_scale`` (robustness studies)."""
+    def scaled(self, gain_scale: float | np.ndarray = 1.0) -> PiezoParams:
+        """A copy with ``T_em`` multiplied by ``gain_scale`` (robustness studies).
+
+        ``gain_scale`` may be one value per stack (ndarray (n,)): ``T_em`` is then an array
+        that :class:`PiezoStack` broadcasts over its ``n`` stacks.
+        """
         return PiezoParams(
             self.mass_kg,
             self.damping_n_s_per_m,
@@ -148,10 +152,23 @@ class PiezoStack:
             p.mass_kg, p.damping_n_s_per_m, p.stiffness_n_per_m, substep_s
         )
         self._bd_col = self._bd.reshape(2, 1)
+        # Per-step constants as 0-d arrays (T_em may be one per stack, ndarray (n,)): numpy
+        # combines them with (n,) arrays faster than Python floats, same values and roundings.
+        self._capacitance_f = np.asarray(p.capacitance_f, dtype=float)
+        self._transducer = np.asarray(p.transducer_n_per_v, dtype=float)
+        self._voltage_min_v = np.asarray(p.voltage_min_v, dtype=float)
+        self._voltage_max_v = np.asarray(p.voltage_max_v, dtype=float)
+        self._increment = HysteresisIncrement(p.capacitance_f, p.hysteresis)
+        self.reset()
+
+    def reset(self) -> None:
+        """0 V, unloaded, at rest, virgin hysteresis."""
+        n = self.n
         self.state = np.zeros((2, n))  # rows: x (m), xdot (m/s)
         self.u_h_v = np.zeros(n)
         self.q_c = np.zeros(n)
         self.voltage_v = np.zeros(n)
+        self._u_p = np.zeros(n)  # u_in - u_h (3.6), kept with u_h_v and voltage_v
 
     @property
     def extension_m(self) -> np.ndarray:
@@ -166,42 +183,39 @@ class PiezoStack:
 
         Returns the clipped voltage (V).
         """
-        p = self.p
-        v = np.minimum(np.maximum(voltage_v, p.voltage_min_v), p.voltage_max_v)
-        r = p.capacitance_f * (v - self.voltage_v)
-        self.u_h_v = self.u_h_v + hysteresis_increment(
-            r, self.u_h_v, self.q_c, p.capacitance_f, p.hysteresis
-        )
+        c_e = self._capacitance_f
+        v = np.minimum(np.maximum(voltage_v, self._voltage_min_v), self._voltage_max_v)
+        u_h = self.u_h_v
+        u_h = u_h + self._increment(c_e * (v - self.voltage_v), u_h, self.q_c)
+        self.u_h_v = u_h
         self.voltage_v = v
-        self.q_c = p.capacitance_f * (v - self.u_h_v) + p.transducer_n_per_v * self.state[0]
+        self._update_charge(self.state[0])
         return v
 
     def force_n(self) -> np.ndarray:
         """Transduced force ``F_p = T_em (u_in - u_h)`` (3.6, 3.10), N."""
-        return self.p.transducer_n_per_v * (self.voltage_v - self.u_h_v)
+        return self._transducer * self._u_p
 
     def substep(self, external_force_n: np.ndarray, force_n: np.ndarray | None = None) -> None:
         """Advance one sub-step with ``F_p`` and ``F_ext`` held (exact ZOH for (3.11)).
 
         ``force_n`` is ``F_p`` if the caller already has it (:meth:`force_n`).
         """
-        p = self.p
         if force_n is None:
             force_n = self.force_n()
-        state = self.state
-        x_old = state[0]
-        state = self._ad @ state
+        x_old = self.state[0]
+        state = np.dot(self._ad, self.state)  # = self._ad @ self.state, a cheaper call
         state += self._bd_col * (force_n - external_force_n)
         self.state = state
         x_new = state[0]
-        self.u_h_v = self.u_h_v + hysteresis_increment(
-            p.transducer_n_per_v * (x_new - x_old),
-            self.u_h_v,
-            self.q_c,
-            p.capacitance_f,
-            p.hysteresis,
-        )
-        self.q_c = p.capacitance_f * (self.voltage_v - self.u_h_v) + p.transducer_n_per_v * x_new
+        u_h = self.u_h_v
+        self.u_h_v = u_h + self._increment(self._transducer * (x_new - x_old), u_h, self.q_c)
+        self._update_charge(x_new)
+
+    def _update_charge(self, extension_m: np.ndarray) -> None:
+        """``u_p = u_in - u_h`` and ``q = C_e u_p + T_em x`` (3.6)-(3.9) after ``u_h`` moved."""
+        self._u_p = self.voltage_v - self.u_h_v
+        self.q_c = self._capacitance_f * self._u_p + self._transducer * extension_m
 
     def step(
         self, voltage_v: np.ndarray, external_force_n: np.ndarray | float, substeps: int

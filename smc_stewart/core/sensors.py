@@ -20,7 +20,9 @@ import numpy as np
 
 from smc_stewart.core.params import require_float
 
-__all__ = ['SensorParams', 'LimbSensors']
+__all__ = ['NOISE_BLOCK', 'SensorParams', 'LimbSensors']
+
+NOISE_BLOCK = 256  # tip-noise readings drawn from the generator at a time
 
 
 @dataclass(frozen=True)
@@ -42,23 +44,37 @@ class SensorParams:
 
 
 class LimbSensors:
-    """Encoder and tip sensor of ``n`` limbs, with a seeded noise generator."""
+    """Encoder and tip sensor of ``n`` limbs, with a seeded noise generator.
+
+    The tip noise is drawn from the generator in blocks of :data:`NOISE_BLOCK` readings
+    (the same numbers, in the same order, as one draw per reading).
+    """
 
     def __init__(self, p: SensorParams, encoder_resolution_m: float, n: int, seed: int = 0):
         self.p = p
         self.encoder_resolution_m = encoder_resolution_m
         self.n = n
         self._rng = np.random.default_rng(seed)
+        self._noise = np.empty((0, n))
+        self._next_noise = 0
 
     def encoder(self, macro_position_m: np.ndarray) -> np.ndarray:
         """Quantised macro position (m): whole counts times the travel per count."""
         res = self.encoder_resolution_m
         return np.floor(macro_position_m / res) * res
 
+    def _tip_noise(self) -> np.ndarray:
+        if self._next_noise == self._noise.shape[0]:
+            self._noise = self._rng.normal(0.0, self.p.tip_noise_std_m, (NOISE_BLOCK, self.n))
+            self._next_noise = 0
+        row = self._noise[self._next_noise]
+        self._next_noise += 1
+        return row
+
     def tip(self, tip_position_m: np.ndarray) -> np.ndarray:
         """Noisy, quantised tip position (m)."""
         noisy = tip_position_m
         if self.p.tip_noise_std_m > 0.0:
-            noisy = tip_position_m + self._rng.normal(0.0, self.p.tip_noise_std_m, self.n)
+            noisy = tip_position_m + self._tip_noise()
         res = self.p.tip_resolution_m
-        return np.round(noisy / res) * res
+        return np.rint(noisy / res) * res  # = np.round (half to even), without its wrapper

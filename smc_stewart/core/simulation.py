@@ -111,23 +111,35 @@ def simulate(
     if external_force_n is not None:
         f = np.asarray(external_force_n, float)
         force = np.broadcast_to(f[:, None] if f.ndim == 1 else f, (n, steps))
+        force_rows = np.ascontiguousarray(force.T)
     else:
-        force = None
-    out = {k: np.empty((n, steps)) for k in ('tip', 'macro', 'piezo', 'current', 'voltage')}
+        force_rows = None
+    # Time-major buffers and references: each tick reads and writes one contiguous row (a
+    # column of an (n, N) array is n scattered cache lines once n is large).
+    ref_rows = np.ascontiguousarray(np.asarray(reference_m, float).T)
+    rate_rows = np.ascontiguousarray(np.asarray(reference_velocity_m_s, float).T)
+    rows = {k: np.empty((steps, n)) for k in ('tip', 'macro', 'piezo', 'current', 'voltage')}
+    tip_rows, macro_rows, piezo_rows = rows['tip'], rows['macro'], rows['piezo']
+    current_rows, voltage_rows = rows['current'], rows['voltage']
+    # Commands in flight: slot k % delay holds the one issued at tick k - delay.
     pending_i = [np.zeros(n)] * delay_samples
     pending_v = [plant.applied_voltage_v] * delay_samples
     for k in range(steps):
-        out['tip'][:, k] = plant.tip_position_m
-        out['macro'][:, k] = plant.macro_position_m
-        out['piezo'][:, k] = plant.piezo_extension_m
+        macro_rows[k] = plant.macro_position_m
+        piezo_rows[k] = plant.piezo_extension_m
+        np.add(macro_rows[k], piezo_rows[k], out=tip_rows[k])  # = plant.tip_position_m
         qm, tip = plant.measure()
-        i_cmd, v_cmd = controller.step(reference_m[:, k], reference_velocity_m_s[:, k], qm, tip)
-        pending_i.append(i_cmd)
-        pending_v.append(v_cmd)
-        i_app, v_app = pending_i.pop(0), pending_v.pop(0)
-        out['current'][:, k] = i_app
-        out['voltage'][:, k] = v_app
-        plant.step(i_app, v_app, None if force is None else force[:, k])
+        i_cmd, v_cmd = controller.step(ref_rows[k], rate_rows[k], qm, tip)
+        if delay_samples:
+            slot = k % delay_samples
+            i_app, v_app = pending_i[slot], pending_v[slot]
+            pending_i[slot], pending_v[slot] = i_cmd, v_cmd
+        else:
+            i_app, v_app = i_cmd, v_cmd
+        current_rows[k] = i_app
+        voltage_rows[k] = v_app
+        plant.step(i_app, v_app, None if force_rows is None else force_rows[k])
+    out = {k: np.ascontiguousarray(v.T) for k, v in rows.items()}
     time_s = np.arange(steps) * period_s
     error = reference_m - out['tip']
     window = slice(int(round(evaluate_from_s / period_s)), steps)

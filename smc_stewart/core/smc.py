@@ -105,9 +105,15 @@ class DiscreteSmc:
         else:
             self._beta = 0.0
         # u(k) = u(k-1) + (K D + K / Ts) s(k) - (K / Ts) s(k-1)
-        self._inv_ts = 1.0 / period_s
-        self._k_now = gains.gain_k * (gains.d_per_s + 1.0 / period_s)
-        self._k_prev = gains.gain_k / period_s
+        # Constants as 0-d arrays: numpy combines them with (n,) arrays faster than Python
+        # floats (same values and roundings).
+        self._inv_ts = np.array(1.0 / period_s)
+        self._c = np.array(gains.c_per_s)
+        self._k_now = np.array(gains.gain_k * (gains.d_per_s + 1.0 / period_s))
+        self._k_prev = np.array(gains.gain_k / period_s)
+        if self._clip:
+            self._u_min = np.array(u_min)
+            self._u_max = np.array(u_max)
         self.reset()
 
     def reset(self, u0: np.ndarray | float = 0.0) -> None:
@@ -147,7 +153,7 @@ class DiscreteSmc:
         if self._beta:
             self._de_f = self._beta * self._de_f + (1.0 - self._beta) * de
             de = self._de_f
-        s = de + self.gains.c_per_s * error
+        s = de + self._c * error
         u = self.u + (self._k_now * s - self._k_prev * self._s_prev)
         self._s_prev = s
         self.sliding_function = s
@@ -155,7 +161,7 @@ class DiscreteSmc:
             self.u = u
             return u + offset
         total = u + offset
-        clipped = np.minimum(np.maximum(total, self.u_min), self.u_max)
+        clipped = np.minimum(np.maximum(total, self._u_min), self._u_max)
         self.saturation_count += clipped != total
         self.u = clipped - offset
         return clipped
