@@ -74,6 +74,50 @@ def test_subscriptions_timers_and_services_are_all_served(rclpy_context):
         caller.destroy_node()
 
 
+def test_a_polled_subscription_waits_in_its_queue_until_taken(rclpy_context):
+    from sensor_msgs.msg import JointState
+
+    from smc_stewart.nodes.tick_executor import TickExecutor, is_polled, set_polled, take_pending
+
+    rclpy = rclpy_context
+    node = rclpy.create_node('tick_executor_polled')
+    received, info_keys = [], []
+
+    def on_message(msg, info):
+        received.append(msg.position[0])
+        info_keys.append(set(info))
+
+    sub = node.create_subscription(JointState, '/tick_polled', on_message, 10)
+    publisher = node.create_publisher(JointState, '/tick_polled', 10)
+    set_polled(sub)
+    assert is_polled(sub)
+    executor = TickExecutor(housekeeping_period_s=0.005)
+    executor.add_node(node)
+    try:
+        assert _spin_until(executor, lambda: publisher.get_subscription_count() == 1)
+        for k in range(3):
+            msg = JointState()
+            msg.position = [float(k)]
+            publisher.publish(msg)
+        # Never delivered by the executor, however long it spins...
+        assert not _spin_until(executor, lambda: bool(received), timeout_s=0.3)
+        # ...but taken on demand, in order, with the message info, until the queue is empty.
+        assert take_pending(sub) == 3
+        assert received == [0.0, 1.0, 2.0]
+        assert 'received_timestamp' in info_keys[0]
+        assert take_pending(sub) == 0
+        # Waited on again once unflagged: the executor delivers the next message itself.
+        set_polled(sub, False)
+        msg = JointState()
+        msg.position = [3.0]
+        publisher.publish(msg)
+        assert _spin_until(executor, lambda: len(received) == 4)
+        assert received[-1] == 3.0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
 def test_spin_returns_when_the_context_is_shut_down(rclpy_context):
     import threading
 

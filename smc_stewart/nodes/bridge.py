@@ -20,6 +20,7 @@ its integrators from winding up during a hold and makes the restart bumpless.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 
@@ -46,8 +47,9 @@ from smc_stewart.core.params import (
 )
 from smc_stewart.core.watchdog import CommandWatchdog, WatchdogState
 from smc_stewart.nodes import messages as m
-from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+from smc_stewart.nodes.common import declare_params, parse_node_args, poll_sim_clock, run_nodes
 from smc_stewart.nodes.markers import platform_markers
+from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
 NS_PER_S = 1_000_000_000
@@ -107,7 +109,7 @@ class BridgeNode(Node):
         self._cmd_voltage = np.zeros(n)
         self._tick = -1
         self._tick_stamp_ns: dict[int, int] = {}
-        self._tick_sent_mono: dict[int, float] = {}
+        self._tick_sent_ns: dict[int, int] = {}  # system clock, as DDS reception stamps
         self._pose = Pose.home(self._geometry)
         self._true_pose = Pose.home(self._geometry)
         self._fk_failures = 0
@@ -144,14 +146,25 @@ class BridgeNode(Node):
             )
             for limb in range(1, n + 1)
         ]
-        for limb in range(1, n + 1):
+        # Real time reads the commands when the tick applies them: polled subscriptions
+        # (tick_executor.set_polled), so six messages a tick never wake this process. Lockstep
+        # waits on them, as their arrival drives the tick.
+        self._command_subs = [
             self.create_subscription(
                 JointState,
                 m.command_topic(limb),
-                lambda data, index=limb - 1: self._on_command(index, data),
+                functools.partial(self._on_command, limb - 1),
                 qos,
                 raw=True,
             )
+            for limb in range(1, n + 1)
+        ]
+        if not self._lockstep:
+            for sub in self._command_subs:
+                set_polled(sub)
+        # Lockstep: the bridge publishes /clock itself and needs its own node clock only for
+        # diagnostics stamps (ticks are stamped from the tick count).
+        self._refresh_clock = poll_sim_clock(self)
         self.create_service(Trigger, m.ENABLE_SERVICE, self._on_enable)
         self.create_service(Trigger, m.START_SERVICE, self._on_start)
 
@@ -199,7 +212,11 @@ class BridgeNode(Node):
                 self._publish_diagnostics()  # at once: the end is what a lockstep run waits for
             return
         now = time.monotonic()
+        sent_ns = time.time_ns()
         self._period.tick(now)
+        if not self._lockstep:
+            for sub in self._command_subs:
+                take_pending(sub)  # every command that arrived since the last tick
         if self._tick >= 0:
             self._backend.advance()
             if self._cmd_tick.min() >= self._tick:
@@ -210,9 +227,9 @@ class BridgeNode(Node):
         k = self._tick
         stamp_ns = self._stamp_ns(k)
         self._tick_stamp_ns[k] = stamp_ns
-        self._tick_sent_mono[k] = now
+        self._tick_sent_ns[k] = sent_ns
         self._tick_stamp_ns.pop(k - 256, None)
-        self._tick_sent_mono.pop(k - 256, None)
+        self._tick_sent_ns.pop(k - 256, None)
         macro, tip = self._backend.read()
         # Outputs first, so the state message reports what acts during the coming period:
         # a controller whose own last command is not what it finds there knows, at this
@@ -289,7 +306,7 @@ class BridgeNode(Node):
 
     # ---- commands and lockstep ------------------------------------------------------------
 
-    def _on_command(self, index: int, data: bytes) -> None:
+    def _on_command(self, index: int, data: bytes, info: dict) -> None:
         decoded = self._read_command[index](data)
         if decoded is None:  # unreadable, or no effort pair (logged by the reader)
             self._unknown_stamp += 1
@@ -310,9 +327,11 @@ class BridgeNode(Node):
         self._cmd_current[index] = current
         self._cmd_voltage[index] = voltage
         self._watchdog.command_received(index, tick)
-        sent = self._tick_sent_mono.get(tick)
-        if sent is not None and tick == self._tick:
-            self._latency_s.add(time.monotonic() - sent)
+        sent_ns = self._tick_sent_ns.get(tick)
+        if sent_ns is not None and tick == self._tick and info.get('received_timestamp'):
+            # Tick start to the command's reception by the middleware (not to its take,
+            # which in real time waits for the next tick).
+            self._latency_s.add((info['received_timestamp'] - sent_ns) * 1e-9)
         if self._lockstep and tick == self._tick and self._cmd_tick.min() >= self._tick:
             self._advance_tick()
 
@@ -396,6 +415,7 @@ class BridgeNode(Node):
             **self._backend.diagnostics(),
         }
         array = DiagnosticArray()
+        self._refresh_clock()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [m.diagnostic_status('bridge', level, message, values)]
         self._diag_pub.publish(array)

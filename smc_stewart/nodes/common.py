@@ -62,6 +62,28 @@ def declare_params(
     return params
 
 
+def poll_sim_clock(node: Node) -> Callable[[], None]:
+    """Stop ``/clock`` from waking a node that reads the simulated time only now and then.
+
+    Under ``use_sim_time`` rclpy's time source subscribes every node to ``/clock``, which in
+    lockstep is a message (and a wake-up) per tick. For a node that does not subscribe to
+    ``/clock`` itself, every ``/clock`` subscription is the time source's: they are polled
+    (``tick_executor.set_polled``), and the returned function, called before the node reads
+    its clock, takes what arrived, so the clock is then as new as it would have been.
+    """
+    from smc_stewart.nodes.tick_executor import set_polled, take_pending
+
+    clock_subs = [sub for sub in node.subscriptions if sub.topic_name == '/clock']
+    for sub in clock_subs:
+        set_polled(sub)
+
+    def refresh() -> None:
+        for sub in clock_subs:
+            take_pending(sub)
+
+    return refresh
+
+
 EXECUTOR_ENV = 'SMC_STEWART_EXECUTOR'
 EXECUTORS = ('tick', 'single_threaded')
 

@@ -12,7 +12,16 @@ is never stepped twice.
 
 Hold detection: the state message reports the outputs in force; when they differ from this
 node's last command the limb was held (or the drive was waiting), so the law restarts
-bumpless from the applied outputs instead of winding up.
+bumpless from the applied outputs instead of winding up. The restart and the step that
+follows cost about twice a plain step; a sustained hold does not need them every sample. In
+a hold the law restarts on the first sample and then once every ``HOLD_RESTART_SAMPLES``;
+in between the node answers each sample with the outputs in force (a command equal to the
+hold, so the bridge's watchdog sees the limb alive, and applying it is bumpless). It cannot
+tell an applied echo from the hold, so it never steps the law on top of one: the next
+restart starts from those outputs. After a re-enable the limb therefore keeps the hold
+outputs for at most ``HOLD_RESTART_SAMPLES`` periods, then the restarted law takes over.
+The start (no command yet) is a one-sample hold: the law restarts at the first sample and
+runs from the second, as without echoes.
 """
 
 from __future__ import annotations
@@ -31,10 +40,14 @@ from smc_stewart.core.dual_stage import MODE_NAMES, make_limb_controller
 from smc_stewart.core.loop_timing import SampleWindow
 from smc_stewart.core.params import require_float, require_int, require_str
 from smc_stewart.nodes import messages as m
-from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+from smc_stewart.nodes.common import declare_params, parse_node_args, poll_sim_clock, run_nodes
+from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'controller')
 REFERENCE_BUFFER = 64  # references kept by stamp (lockstep look-up)
+# In a sustained hold the law restarts once per this many samples; the samples in between are
+# answered with the outputs in force (module docstring).
+HOLD_RESTART_SAMPLES = 10
 
 
 def _validate(params: dict) -> None:
@@ -79,7 +92,10 @@ class LimbControllerNode(Node):
         self._pending_state: tuple[int, float, float, float, float] | None = None
         self._last_stamp_ns: int | None = None
         self._last_command = (np.nan, np.nan)
+        self._last_command_from_law = False  # False: the last command echoed the hold
+        self._samples_not_applied = 0  # consecutive samples whose outputs were not the law's
         self._restarts = 0
+        self._hold_echoes = 0
         self._steps = 0
         self._stale_reference = 0
         self._compute_s = SampleWindow(2048)
@@ -106,8 +122,16 @@ class LimbControllerNode(Node):
             m.state_from_message,
             logger,
         )
-        self.create_subscription(JointState, m.LIMBS_REFERENCE, self._on_reference, qos, raw=True)
+        # The reference of a sample normally arrives before the sample: it is polled when the
+        # state comes (one wake-up per tick, not two), and waited on only while a state waits
+        # for the reference of its stamp (lockstep).
+        self._ref_sub = self.create_subscription(
+            JointState, m.LIMBS_REFERENCE, self._on_reference, qos, raw=True
+        )
+        set_polled(self._ref_sub)
         self.create_subscription(JointState, m.LIMBS_STATE, self._on_state, qos, raw=True)
+        # Lockstep: the node clock stamps only the diagnostics; /clock need not wake it.
+        self._refresh_clock = poll_sim_clock(self)
         period = require_float(params, 'diagnostics_period_s')
         self.create_timer(
             period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -135,12 +159,14 @@ class LimbControllerNode(Node):
         pending = self._pending_state
         if pending is not None and pending[0] == stamp_ns:
             self._pending_state = None
+            set_polled(self._ref_sub)
             self._compute(pending, ref)
 
     def _on_state(self, data: bytes) -> None:
         decoded = self._read_state(data)
         if decoded is None:
             return
+        take_pending(self._ref_sub)  # the references that arrived since the last sample
         stamp_ns, macro, tip, effort = decoded
         if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
             return  # a sample that is not newer than the last one computed: never step twice
@@ -166,6 +192,8 @@ class LimbControllerNode(Node):
                 self._stale_reference += 1
         if ref is None:
             self._pending_state = sample  # computed when the reference of this stamp arrives
+            if self._lockstep:
+                set_polled(self._ref_sub, False)  # so wait for it (real time: the next sample)
             return
         self._compute(sample, ref)
 
@@ -174,8 +202,20 @@ class LimbControllerNode(Node):
     def _compute(self, sample, ref) -> None:
         stamp_ns, macro, tip, applied_current, applied_voltage = sample
         start = time.perf_counter()
-        if (applied_current, applied_voltage) != self._last_command:
-            # Not applied (hold, waiting, first tick): restart from what acts on the limb.
+        applied = (applied_current, applied_voltage)
+        if applied == self._last_command and self._last_command_from_law:
+            self._samples_not_applied = 0
+        else:
+            # Not the law's outputs (hold, waiting, first tick, or an echo of the hold).
+            self._samples_not_applied += 1
+            if (self._samples_not_applied - 1) % HOLD_RESTART_SAMPLES:
+                self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=applied))
+                self._last_command = applied
+                self._last_command_from_law = False
+                self._last_stamp_ns = stamp_ns
+                self._hold_echoes += 1
+                return
+            # Restart from what acts on the limb.
             self._law.reset(
                 current_a=applied_current,
                 voltage_v=applied_voltage,
@@ -190,6 +230,7 @@ class LimbControllerNode(Node):
         self._steps += 1
         self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=(current_a, voltage_v)))
         self._last_command = (current_a, voltage_v)
+        self._last_command_from_law = True
         self._last_stamp_ns = stamp_ns
         self._compute_s.add(time.perf_counter() - start)
 
@@ -201,6 +242,7 @@ class LimbControllerNode(Node):
             'mode': self.mode,
             'steps': self._steps,
             'restarts_after_hold': self._restarts,
+            'hold_samples_echoed': self._hold_echoes,
             'stale_reference_ticks': self._stale_reference,
             'stale_samples_dropped': self._stale_samples,
             'inputs_deserialised_by_rclpy': (
@@ -219,6 +261,7 @@ class LimbControllerNode(Node):
         elif self._stale_reference:
             level, message = DiagnosticStatus.WARN, 'reference stream late'
         array = DiagnosticArray()
+        self._refresh_clock()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [m.diagnostic_status(f'limb_controller_{self.limb}', level, message, values)]
         self._diag_pub.publish(array)

@@ -16,6 +16,15 @@ every ``housekeeping_period_s`` lets a ``SingleThreadedExecutor`` over the same 
 thread: callbacks never run concurrently, as with the single-threaded executor. Ctrl-C /
 SIGTERM (rclpy's signal handlers shut the context down) end :meth:`spin` within one
 housekeeping period.
+
+Polled subscriptions: every message that wakes a process costs its main thread a wait-set
+return and a take (about 60 us of CPU here), also when the node only needs the message
+later. :func:`set_polled` keeps a subscription out of the wait set: its messages stay in the
+middleware's queue (bounded by the QoS depth; KEEP_LAST drops the oldest) until the node calls
+:func:`take_pending`, which takes them in order and runs the subscription's callback for each.
+The flag may be flipped at any time (a node can wait on a subscription only while it needs
+its next message: the limb controller in lockstep). rclpy's own executors ignore the flag and
+deliver such messages as usual, so a node behaves the same under either executor.
 """
 
 from __future__ import annotations
@@ -33,12 +42,36 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
-__all__ = ['HOUSEKEEPING_PERIOD_S', 'TickExecutor']
+__all__ = ['HOUSEKEEPING_PERIOD_S', 'TickExecutor', 'is_polled', 'set_polled', 'take_pending']
 
 # Services (parameters, /bridge/enable), clients and events are served this often (s). Each
 # round rebuilds rclpy's wait set over every entity (about 1 ms of CPU for the bridge), so
 # it is kept well below the loop rate; a service call waits at most this long.
 HOUSEKEEPING_PERIOD_S = 0.05
+
+_POLLED = '_smc_stewart_polled'  # attribute set on a Subscription by set_polled
+
+
+def set_polled(subscription: Subscription, polled: bool = True) -> None:
+    """Keep ``subscription`` out of the TickExecutor's wait set (True), or wait on it (False).
+
+    A polled subscription's messages are read only by :func:`take_pending`. Takes effect at
+    the next wait.
+    """
+    setattr(subscription, _POLLED, bool(polled))
+
+
+def is_polled(subscription: Subscription) -> bool:
+    return getattr(subscription, _POLLED, False)
+
+
+def take_pending(subscription: Subscription) -> int:
+    """Take every message queued on ``subscription``, oldest first, running its callback for
+    each; the number taken (0 once destroyed)."""
+    taken = 0
+    while _take_one(subscription):
+        taken += 1
+    return taken
 
 
 class _HousekeepingExecutor(SingleThreadedExecutor):
@@ -119,7 +152,8 @@ class TickExecutor:
                 wait_set.clear_entities()
                 try:
                     for sub in self._subs:
-                        wait_set.add_subscription(sub.handle)
+                        if not getattr(sub, _POLLED, False):
+                            wait_set.add_subscription(sub.handle)
                     for tmr in self._tmrs:
                         wait_set.add_timer(tmr.handle)
                 except (InvalidHandle, RuntimeError):
@@ -171,16 +205,20 @@ def _call_timer(tmr) -> None:
     tmr.callback()
 
 
-def _take_one(sub: Subscription) -> None:
-    """What rclpy's executor does for a ready subscription: take a message, run the callback."""
+def _take_one(sub: Subscription) -> bool:
+    """What rclpy's executor does for a ready subscription: take a message, run the callback.
+
+    False if there was none (or the subscription is gone).
+    """
     try:
         with sub.handle:  # raises InvalidHandle once destroyed (e.g. by an earlier callback)
             taken = sub.handle.take_message(sub.msg_type, sub.raw)
     except InvalidHandle:
-        return
+        return False
     if taken is None:
-        return
+        return False
     if sub._callback_type is Subscription.CallbackType.MessageOnly:
         sub.callback(taken[0])
     else:
         sub.callback(*taken)
+    return True

@@ -13,7 +13,8 @@ so it is waiting at the controllers when the bridge's sample of t_{k+1} arrives.
 
 After a safe hold (``/platform/enabled`` going false after it was true) the plan and the
 schedule are dropped and the reference is re-seeded at the measured pose, on entry and on
-re-enable, so motion never resumes towards a stale reference.
+re-enable, so motion never resumes towards a stale reference. ``/platform/pose`` is read only
+then: its subscription is polled (``tick_executor.set_polled``), not waited on every tick.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
 from smc_stewart.core.params import require_float
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'trajectory')
 NS_PER_S = 1_000_000_000
@@ -86,7 +88,12 @@ class TrajectoryNode(Node):
         self._read_clock = m.RawReader(
             m.CLOCK, m.CLOCK_LAYOUT, ClockMsg, int, lambda msg: m.stamp_to_ns(msg.clock), logger
         )
-        self.create_subscription(PoseStamped, m.POSE_MEASURED, self._on_measured, qos, raw=True)
+        # Needed only to re-seed after a safe hold: polled then (tick_executor.set_polled),
+        # so the thousand poses a second never wake this process.
+        self._pose_sub = self.create_subscription(
+            PoseStamped, m.POSE_MEASURED, self._on_measured, qos, raw=True
+        )
+        set_polled(self._pose_sub)
         self.create_subscription(Bool, m.ENABLED, self._on_enabled, m.LATCHED_QOS)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -193,6 +200,7 @@ class TrajectoryNode(Node):
             self._reseed('safe hold')
 
     def _reseed(self, why: str) -> None:
+        take_pending(self._pose_sub)  # the newest measured pose (the queue keeps the last few)
         decoded = self._read_pose(self._measured_pose) if self._measured_pose else None
         if decoded is None:
             self.get_logger().error(f'{why}: no measured pose received; reference unchanged')
