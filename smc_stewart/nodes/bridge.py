@@ -135,17 +135,7 @@ class BridgeNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         self._markers_pub = self.create_publisher(MarkerArray, m.MARKERS, 10)
         # Commands as raw CDR, decoded without building rclpy message objects.
-        self._read_command = [
-            m.RawReader(
-                m.command_topic(limb),
-                m.COMMAND_LAYOUTS[limb],
-                JointState,
-                m.command_from_layout,
-                m.command_from_message,
-                self.get_logger(),
-            )
-            for limb in range(1, n + 1)
-        ]
+        self._read_command = [m.command_reader(limb, self.get_logger()) for limb in range(1, n + 1)]
         # Real time reads the commands when the tick applies them: polled subscriptions
         # (tick_executor.set_polled), so six messages a tick never wake this process. Lockstep
         # waits on them, as their arrival drives the tick.

@@ -106,22 +106,8 @@ class LimbControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         # Per-tick inputs as raw CDR, decoded without building rclpy message objects.
         logger = self.get_logger()
-        self._read_reference = m.RawReader(
-            m.LIMBS_REFERENCE,
-            m.REFERENCE_LAYOUT,
-            JointState,
-            m.reference_from_layout,
-            m.reference_from_message,
-            logger,
-        )
-        self._read_state = m.RawReader(
-            m.LIMBS_STATE,
-            m.STATE_LAYOUT,
-            JointState,
-            m.state_from_layout,
-            m.state_from_message,
-            logger,
-        )
+        self._read_reference = m.reference_reader(logger)
+        self._read_state = m.state_reader(logger)
         # The reference of a sample normally arrives before the sample: it is polled when the
         # state comes (one wake-up per tick, not two), and waited on only while a state waits
         # for the reference of its stamp (lockstep).

@@ -20,6 +20,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from smc_stewart.nodes import cdr
@@ -252,6 +253,42 @@ class RawReader:
                     f'{type(exc).__name__}: {exc}'
                 )
             return None
+
+
+# One reader per per-tick input: topic, layout, type and conversions belong together here.
+
+
+def state_reader(logger) -> RawReader:
+    """``/limbs/state`` -> (stamp_ns, macro (6,), tip (6,), effort (6, 2))."""
+    return RawReader(
+        LIMBS_STATE, STATE_LAYOUT, JointState, state_from_layout, state_from_message, logger
+    )
+
+
+def reference_reader(logger) -> RawReader:
+    """``/limbs/reference`` -> (stamp_ns, elongation_m (6,), velocity_m_s (6,))."""
+    return RawReader(
+        LIMBS_REFERENCE, REFERENCE_LAYOUT, JointState, reference_from_layout,
+        reference_from_message, logger,
+    )  # fmt: skip
+
+
+def command_reader(limb: int, logger) -> RawReader:
+    """``/limb_<limb>/command`` -> (stamp_ns, current_a, voltage_v)."""
+    return RawReader(
+        command_topic(limb), COMMAND_LAYOUTS[limb], JointState, command_from_layout,
+        command_from_message, logger,
+    )  # fmt: skip
+
+
+def pose_reader(topic: str, logger) -> RawReader:
+    """A PoseStamped topic in frame ``base`` -> (stamp_ns, position_m, quaternion_xyzw)."""
+    return RawReader(topic, POSE_LAYOUT, PoseStamped, pose_from_layout, pose_from_message, logger)
+
+
+def clock_reader(logger) -> RawReader:
+    """``/clock`` -> its time in ns."""
+    return RawReader(CLOCK, CLOCK_LAYOUT, ClockMsg, int, lambda msg: stamp_to_ns(msg.clock), logger)
 
 
 def diagnostic_status(

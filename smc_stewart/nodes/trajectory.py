@@ -77,17 +77,8 @@ class TrajectoryNode(Node):
         self.create_subscription(PoseStamped, m.POSE_SETPOINT, self._on_setpoint, m.SETPOINT_QOS)
         # Per-tick inputs as raw CDR: decoded only when needed, without rclpy message objects.
         logger = self.get_logger()
-        self._read_pose = m.RawReader(
-            m.POSE_MEASURED,
-            m.POSE_LAYOUT,
-            PoseStamped,
-            m.pose_from_layout,
-            m.pose_from_message,
-            logger,
-        )
-        self._read_clock = m.RawReader(
-            m.CLOCK, m.CLOCK_LAYOUT, ClockMsg, int, lambda msg: m.stamp_to_ns(msg.clock), logger
-        )
+        self._read_pose = m.pose_reader(m.POSE_MEASURED, logger)
+        self._read_clock = m.clock_reader(logger)
         # Needed only to re-seed after a safe hold: polled then (tick_executor.set_polled),
         # so the thousand poses a second never wake this process.
         self._pose_sub = self.create_subscription(
