@@ -45,39 +45,13 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 import numpy as np
 
-from smc_stewart.benchmarks.tracking import (
-    HOLD_BEFORE_S,
-    MOVE_DURATION_S,
-    SETTLE_AFTER_S,
-)
+from smc_stewart.benchmarks.tracking import HOLD_BEFORE_S, platform_move
 from smc_stewart.core.dual_stage import MODE_NAMES
-from smc_stewart.core.geometry import PlatformGeometry
-from smc_stewart.core.kinematics import Pose, forward_kinematics
 from smc_stewart.core.params import load_params
 from smc_stewart.core.simulation import simulate_limb
-from smc_stewart.core.trajectory import (
-    PoseTrajectory,
-    TrajectoryLimits,
-    limb_references,
-)
 
 N_LIMBS = 6
 PERTURBATION_KEYS = ('mass_scale', 'friction_scale', 'piezo_gain_scale')
-
-
-def platform_scenario(params, px_m: float):
-    """Reference samples of the p_x move and the limb references, shape (6, N)."""
-    period_s = 1.0 / params['rate_hz']
-    geometry = PlatformGeometry.from_params(params)
-    limits = TrajectoryLimits.from_params({**params, 'trajectory.min_duration_s': MOVE_DURATION_S})
-    home = Pose.home(geometry)
-    goal = Pose(home.position_m + [px_m, 0.0, 0.0], np.eye(3))
-    move = PoseTrajectory.plan(home, goal, limits)
-    total_s = HOLD_BEFORE_S + move.duration_s + SETTLE_AFTER_S
-    t = np.arange(int(round(total_s / period_s)) + 1) * period_s
-    sample = move.sample(t - HOLD_BEFORE_S)
-    elongation, rate = limb_references(geometry, sample)
-    return geometry, home, sample, elongation.T, rate.T
 
 
 def timed_run(params, mode, reference, rate, plant_params=None):
@@ -89,12 +63,11 @@ def timed_run(params, mode, reference, rate, plant_params=None):
     return res, time.process_time() - cpu0, time.perf_counter() - wall0
 
 
-def platform_rms_m(geometry, home, sample, tip_position_m, window) -> np.ndarray:
+def platform_rms_m(move, tip_position_m, window) -> np.ndarray:
     """RMS platform position error (m) of each platform; ``tip_position_m`` (P*6, N)."""
     platforms = tip_position_m.shape[0] // N_LIMBS
     tips = tip_position_m.reshape(platforms, N_LIMBS, -1).transpose(0, 2, 1)  # (P, N, 6)
-    fk = forward_kinematics(geometry, geometry.home_lengths_m + tips, seed=home)
-    error = np.linalg.norm(fk.position_m - sample.position_m, axis=-1)[:, window]
+    error = move.position_error_m(tips)[:, window]
     return np.sqrt(np.mean(error**2, axis=-1))
 
 
@@ -113,14 +86,14 @@ def main() -> None:
 
     params = load_params(('system', 'platform', 'limb'))
     period_s = 1.0 / params['rate_hz']
-    geometry, home, sample, reference, rate = platform_scenario(params, args.px)
+    move = platform_move(params, args.px)
+    reference, rate = move.elongation_m, move.rate_m_s
     simulated_s = reference.shape[1] * period_s
 
     single = [timed_run(params, args.mode, reference, rate) for _ in range(args.repeats)]
     cpu_s = float(np.median([run[1] for run in single]))
     wall_s = float(np.median([run[2] for run in single]))
-    single_rms = float(platform_rms_m(geometry, home, sample, single[0][0].tip_position_m,
-                                      single[0][0].window)[0])  # fmt: skip
+    single_rms = float(platform_rms_m(move, single[0][0].tip_position_m, single[0][0].window)[0])
 
     n = N_LIMBS * args.platforms
     rng = np.random.default_rng(args.seed)
@@ -133,7 +106,7 @@ def main() -> None:
     res, batch_cpu_s, batch_wall_s = timed_run(
         params, args.mode, batch_ref, batch_rate, plant_params
     )
-    rms = platform_rms_m(geometry, home, sample, res.tip_position_m, res.window)
+    rms = platform_rms_m(move, res.tip_position_m, res.window)
     worst = int(np.argmax(rms))
     worst_limbs = slice(N_LIMBS * worst, N_LIMBS * (worst + 1))
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -117,31 +117,54 @@ def limb_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row
     return rows
 
 
-def platform_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
-    """The platform p_x rows; ``traces`` (optional) receives each row's error signal."""
+class PlatformMove(NamedTuple):
+    """A platform row's p_x sigmoid from home: the pose samples and the limb references."""
+
+    geometry: PlatformGeometry
+    home: Pose
+    duration_s: float  # of the move itself, after HOLD_BEFORE_S
+    sample: Any  # PoseTrajectory.sample at the loop period
+    elongation_m: np.ndarray  # (6, N)
+    rate_m_s: np.ndarray  # (6, N)
+
+    def position_error_m(self, tip_position_m: np.ndarray) -> np.ndarray:
+        """Platform position error (m) from forward kinematics of the true limb lengths;
+        ``tip_position_m`` (..., N, 6) -> (..., N)."""
+        lengths = self.geometry.home_lengths_m + tip_position_m
+        fk = forward_kinematics(self.geometry, lengths, seed=self.home)
+        return np.linalg.norm(fk.position_m - self.sample.position_m, axis=-1)
+
+
+def platform_move(params: Mapping[str, Any], px_m: float) -> PlatformMove:
+    """The p_x move of ``px_m`` (m), ``HOLD_BEFORE_S`` at rest before it and
+    ``SETTLE_AFTER_S`` after, limb references by inverse kinematics (6.33)."""
     ts = _period(params)
     geometry = PlatformGeometry.from_params(params)
     limits = TrajectoryLimits.from_params({**params, 'trajectory.min_duration_s': MOVE_DURATION_S})
     home = Pose.home(geometry)
+    goal = Pose(home.position_m + [px_m, 0.0, 0.0], np.eye(3))
+    move = PoseTrajectory.plan(home, goal, limits)
+    total = HOLD_BEFORE_S + move.duration_s + SETTLE_AFTER_S
+    t = np.arange(int(round(total / ts)) + 1) * ts
+    sample = move.sample(t - HOLD_BEFORE_S)
+    elongation, rate = limb_references(geometry, sample)
+    return PlatformMove(geometry, home, move.duration_s, sample, elongation.T, rate.T)
+
+
+def platform_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
+    """The platform p_x rows; ``traces`` (optional) receives each row's error signal."""
     rows = []
     for name, px in (
         ('platform_px_0.2mm', 0.2e-3),
         ('platform_px_0.1mm', 0.1e-3),
         ('platform_px_50um', 50e-6),
     ):
-        goal = Pose(home.position_m + [px, 0.0, 0.0], np.eye(3))
-        move = PoseTrajectory.plan(home, goal, limits)
-        total = HOLD_BEFORE_S + move.duration_s + SETTLE_AFTER_S
-        t = np.arange(int(round(total / ts)) + 1) * ts
-        sample = move.sample(t - HOLD_BEFORE_S)
-        elongation, rate = limb_references(geometry, sample)
+        move = platform_move(params, px)
         for mode in LIMB_CONTROLLERS:
             res = simulate_limb(
-                params, mode, elongation.T, rate.T, evaluate_from_s=HOLD_BEFORE_S
+                params, mode, move.elongation_m, move.rate_m_s, evaluate_from_s=HOLD_BEFORE_S
             )  # fmt: skip
-            lengths = geometry.home_lengths_m + res.tip_position_m.T  # true limb lengths
-            fk = forward_kinematics(geometry, lengths, seed=home)
-            error = np.linalg.norm(fk.position_m - sample.position_m, axis=-1)[res.window]
+            error = move.position_error_m(res.tip_position_m.T)[res.window]
             _keep(traces, name, mode, res.time_s, error, res.window,
                   (HOLD_BEFORE_S, HOLD_BEFORE_S + move.duration_s))  # fmt: skip
             rows.append(
