@@ -113,13 +113,11 @@ class TipAidedNutEstimate:
         self._ad, bd = piezo_model.discretise(period_s)
         self._bd_col = bd.reshape(2, 1) * piezo_model.input_gain  # per volt
         self._static_m_per_v = piezo_model.static_gain_m_per_input()
-        self._widen_m = float(drift_m_per_s) * period_s
-        self._margin_m = float(margin_m)
         # 0-d arrays for the per-tick update: faster with (n,) arrays than Python floats
-        self._widen_0d = np.array(self._widen_m)
-        self._margin_0d = np.array(self._margin_m)
+        self._widen_0d = np.array(float(drift_m_per_s) * period_s)
+        self._margin_0d = np.array(float(margin_m))
         self._resolution_0d = np.array(self.resolution_m)
-        self._high_margin_0d = np.array(self.resolution_m + self._margin_m)
+        self._high_margin_0d = np.array(self.resolution_m + float(margin_m))
         self._half = np.array(0.5)
         self.reset(0.0, 0.0, 0.0)
 
@@ -136,8 +134,8 @@ class TipAidedNutEstimate:
         volts = np.broadcast_to(np.asarray(voltage_v, float), (n,))
         self.model_state = np.vstack([self._static_m_per_v * volts, np.zeros(n)])
         s = np.broadcast_to(np.asarray(tip_m, float), (n,)) - self.model_state[0]
-        self.offset_low_m = reading - s - self._margin_m
-        self.offset_high_m = reading + self.resolution_m - s + self._margin_m
+        self.offset_low_m = reading - s - self._margin_0d
+        self.offset_high_m = reading + self.resolution_m - s + self._margin_0d
         self.position_m = reading + 0.5 * self.resolution_m
         return self.position_m
 
