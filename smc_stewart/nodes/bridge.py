@@ -256,8 +256,12 @@ class BridgeNode(Node):
         )
         if hasattr(self._backend, 'set_platform_pose'):
             self._backend.set_platform_pose(self._pose.position_m, self._pose.rotation)
+        if self._true_pose_pub is None or not self._true_pose_pub.get_subscription_count():
+            # Nobody reads the true pose (a recorder or a viewer would): skip its forward
+            # kinematics, ~75 us a tick; the next one starts from the last solution.
+            return
         true_tip = self._backend.true_tip_position_m()
-        if self._true_pose_pub is not None and true_tip is not None:
+        if true_tip is not None:
             try:
                 fk = forward_kinematics(g, g.home_lengths_m + true_tip, seed=self._true_pose)
             except ForwardKinematicsError:
