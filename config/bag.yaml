@@ -9,7 +9,10 @@
       # Chunks reach the kernel at least this often [s]: the most a SIGKILL of the recorder loses.
       flush_period_s: 0.5
       # Start a new .mcap file past this size [bytes] / log-time span [s]; 0 = never.
-      max_file_size_bytes: 0
+      # The MCAP index of the open file (one entry per chunk and channel, about 5 % of the
+      # file's size for this graph's topics) is held in memory until the file is closed:
+      # splitting is what keeps a long recording's memory bounded (128 MiB: ~6 MB held).
+      max_file_size_bytes: 134217728
       max_file_duration_s: 0.0
       # How often the recorder looks for new topics when recording all of them [s].
       discovery_period_s: 0.5

@@ -146,7 +146,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec.add_argument('topics', nargs='*', metavar='TOPIC', help='topics (default: all)')
     rec.add_argument('--compression', choices=('zstd', 'lz4', 'none'), default=None)
     rec.add_argument(
-        '--max-file-size', type=int, default=None, metavar='BYTES', help='split files by size'
+        '--max-file-size',
+        type=int,
+        default=None,
+        metavar='BYTES',
+        help='split files by size (default bag.max_file_size_bytes, 128 MiB; 0: never); '
+        "the open file's index is held in memory, so splitting bounds a long run's memory",
     )
     rec.add_argument(
         '--max-file-duration',
