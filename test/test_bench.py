@@ -105,6 +105,10 @@ def test_bench_soak_samples_every_process_and_the_recorder(ros_processes, tmp_pa
         assert figures['samples'] >= 10, name
         assert 20 < figures['rss_after_warmup_mb'] < 2000, name
         assert math.isfinite(figures['growth']), name
+        series = result['rss_mb_series'][name]
+        assert len(series) >= figures['samples'] and series[0][0] < 5.0 <= series[-1][0], name
+        after = [mb for t, mb in series if t >= 5.0]
+        assert after[0] == pytest.approx(figures['rss_after_warmup_mb'], abs=1e-3), name
     assert isinstance(result['flat'], bool)
     assert result['bag']['messages'] > 1000 and result['bag']['bytes'] > 0
     assert set(result['exit_codes'].values()) == {0}

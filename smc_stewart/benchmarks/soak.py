@@ -6,7 +6,9 @@ bag chunks and the recorder's write buffers all settle in the first minute): the
 process is ``(median of the last quarter of samples) / (median of the first quarter after
 the warm-up) - 1``, medians so a single sample taken during a garbage collection or a chunk
 flush does not decide it. The recorder must stay bounded whatever the run length: its
-chunks are written out as they fill, never held.
+chunks are written out as they fill, never held, and the index of the file being written
+(held until the file is closed) is bounded by ``bag.max_file_size_bytes``. ``rss_mb_series``
+keeps every sample, warm-up included, to show the shape (a plateau, or a slope).
 """
 
 from __future__ import annotations
@@ -101,7 +103,9 @@ def run_soak_benchmark(
     finally:
         codes = graph.stop()
     processes = {}
+    rss_series = {}
     for name, series in samples.items():
+        rss_series[name] = [[round(t, 1), round(rss / 1e6, 3)] for t, rss in series]
         after = [rss for t, rss in series if t >= warmup_s]
         processes[name] = {
             'rss_after_warmup_mb': after[0] / 1e6 if after else None,
@@ -121,6 +125,7 @@ def run_soak_benchmark(
             p['growth'] is not None and p['growth'] < FLAT_GROWTH for p in processes.values()
         ),  # fmt: skip
         'exit_codes': codes,
+        'rss_mb_series': rss_series,  # [seconds since start, MB] per process, warm-up included
     }
     if record:
         files_on_disk = sorted(bag_dir.glob('*.mcap'))

@@ -54,7 +54,7 @@ def register(subparsers) -> None:
         description='Start the graph (and the recorder) in real time, sample every '
         "process's resident memory, and print one JSON object: per process the RSS after "
         'the warm-up, at the end, the maximum and the growth (median of the last quarter '
-        'of samples over the first, after the warm-up; flat = every growth < 5 %%), and the '
+        'of samples over the first, after the warm-up; flat = every growth < 5 %), and the '
         'bag written. Also written to WORK_DIR/soak.json.',
     )
     soak.add_argument('--minutes', type=float, default=10.0, metavar='M')
