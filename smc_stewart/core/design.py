@@ -326,6 +326,7 @@ def check_stable(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
         detail = ', '.join(f'{name} (largest |pole| {worst[name]:.4f})' for name in bad)
         raise UnstableGains(
             f'configured gains are unstable at rate_hz = {rate_hz:g}: loop(s) {detail}; '
-            "redesign the 'control.*' gains for this rate"
+            "redesign the 'control.*' gains for this rate (`smc-stewart design --rate R "
+            "--params FILE` checks them; config/presets/rate_2000hz.yaml is a 2 kHz design)"
         )
     return report
