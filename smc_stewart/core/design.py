@@ -327,6 +327,6 @@ def check_stable(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
         raise UnstableGains(
             f'configured gains are unstable at rate_hz = {rate_hz:g}: loop(s) {detail}; '
             "redesign the 'control.*' gains for this rate (`smc-stewart design --rate R "
-            "--params FILE` checks them; config/presets/rate_2000hz.yaml is a 2 kHz design)"
+            '--params FILE` checks them; config/presets/rate_2000hz.yaml is a 2 kHz design)'
         )
     return report
