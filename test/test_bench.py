@@ -70,6 +70,7 @@ def test_bench_rate_reports_the_contract_keys(ros_processes, tmp_path):
     assert result['rate_hz'] == 1000.0
     assert result['ticks'] > 0
     assert 0.0 <= result['on_time_ratio'] <= 1.0
+    assert 0.0 <= result['held_ratio'] <= 1.0
     assert set(result['cpu_share']) == {'bridge', 'trajectory'} | {
         f'limb_controller_{i}' for i in range(1, 7)
     }

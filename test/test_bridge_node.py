@@ -59,3 +59,13 @@ def test_the_true_pose_is_solved_and_published_only_while_someone_subscribes(bri
     np.testing.assert_allclose([got.x, got.y, got.z], expected.position_m, atol=1e-12)
     assert received[-1].header.stamp.nanosec == 2_000_000
     reader.destroy_node()
+
+
+def test_ticks_that_run_held_are_counted(bridge):
+    from smc_stewart.core.watchdog import WatchdogState
+
+    node = bridge
+    assert node._watchdog.state != WatchdogState.RUNNING  # no command yet: every limb held
+    for k in range(3):
+        node._apply_outputs(k)
+    assert node._held_ticks == 3

@@ -142,6 +142,12 @@ def run_rate_benchmark(
         'command_latency_p99_us': float(end.get('command_latency_p99_us', 'nan')),
         'missed_ticks': count(end, 'missed_ticks') - count(start, 'missed_ticks'),
         'holds': count(end, 'holds') - count(start, 'holds'),  # within the window
+        # Share of the window's ticks that ran held (WAITING or SAFE HOLD, no law output
+        # applied): an overloaded graph trips the watchdog, and a held controller mostly
+        # echoes the hold, so on_time_ratio then times the messaging, not the laws.
+        'held_ratio': (count(end, 'ticks_held') - count(start, 'ticks_held')) / ticks
+        if ticks
+        else 0.0,
         'state_at_end': end.get('state', ''),
         're_enables_before_window': re_enables,
         'cpu_share': {name: (cpu1[name] - cpu0[name]) / wall for name in cpu1},

@@ -19,7 +19,8 @@ def register(subparsers) -> None:
         help='the full graph in real time: on-time ratio, jitter, latency, CPU',
         description='Start the graph in real time and print one JSON object: rate_hz, ticks, '
         'on_time_ratio (ticks whose six commands all arrived in time), period_jitter_p99_us, '
-        'command_latency_p50_us, command_latency_p99_us, cpu_share per process.',
+        'command_latency_p50_us, command_latency_p99_us, held_ratio (ticks that ran with '
+        'the limbs held), cpu_share per process.',
     )
     rate.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
     rate.add_argument('--duration', type=float, default=10.0, metavar='S')

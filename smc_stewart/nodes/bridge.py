@@ -121,6 +121,7 @@ class BridgeNode(Node):
         self._latency_s = SampleWindow(4096)
         self._on_time = 0
         self._late = 0
+        self._held_ticks = 0  # ticks whose period ran with every limb held (not commanded)
 
         qos = m.CONTROL_QOS
         self._state_pub = self.create_publisher(JointState, m.LIMBS_STATE, qos)
@@ -284,6 +285,7 @@ class BridgeNode(Node):
             self._backend.apply(self._cmd_current, self._cmd_voltage)
         else:
             self._backend.hold()
+            self._held_ticks += 1
         if state != before:
             if state == WatchdogState.HOLDING:
                 self.get_logger().error(f'SAFE HOLD: {self._watchdog.reason}')
@@ -395,6 +397,7 @@ class BridgeNode(Node):
             **self._period.summary(),
             'ticks_commands_on_time': self._on_time,
             'ticks_commands_late': self._late,
+            'ticks_held': self._held_ticks,
             'command_latency_p50_us': latency.percentile(50) * 1e6,
             'command_latency_p99_us': latency.percentile(99) * 1e6,
             'command_age_periods': np.maximum(wd.age_ticks(max(self._tick, 0)), 0).tolist(),
