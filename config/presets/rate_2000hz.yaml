@@ -5,6 +5,8 @@
 # controllers refuse to start). Their K is scaled by 0.4 here (0.5 would keep the per-sample
 # gain, but leaves the +30 % piezo-gain case with a negative phase margin); the macro loop and
 # its observer are stable at 2 kHz unchanged. Check: `smc-stewart design --params <this>`.
+# Simulated back-end: the CANopen bus of config/canopen.yaml carries at most 1151 Hz (CAN FD)
+# and the bridge refuses a faster loop, saying so.
 /**:
   ros__parameters:
     rate_hz: 2000.0
