@@ -38,17 +38,22 @@ def _assert_equal_but_padding(ours: bytes, reference: bytes, layout) -> None:
     assert all(ours[i] == 0 for i in padding)
 
 
+def _assert_joint_state_bytes(layout, stamp_ns, **fields) -> bytes:
+    """Our encoding of a JointState equals rclpy's (but padding) and deserialises to it."""
+    msg = _joint_state(layout, stamp_ns, **fields)
+    ours = layout.encode(stamp_ns, **fields)
+    _assert_equal_but_padding(ours, serialize_message(msg), layout)
+    assert deserialize_message(ours, JointState) == msg
+    return ours
+
+
 @given(
     stamp_ns=stamps_ns,
     position=st.lists(finite, min_size=12, max_size=12),
     effort=st.lists(finite, min_size=12, max_size=12),
 )
 def test_state_bytes_equal_rclpy_serialisation(stamp_ns, position, effort):
-    layout = m.STATE_LAYOUT
-    msg = _joint_state(layout, stamp_ns, position=position, effort=effort)
-    ours = layout.encode(stamp_ns, position=position, effort=effort)
-    _assert_equal_but_padding(ours, serialize_message(msg), layout)
-    assert deserialize_message(ours, JointState) == msg
+    _assert_joint_state_bytes(m.STATE_LAYOUT, stamp_ns, position=position, effort=effort)
 
 
 @given(
@@ -57,19 +62,13 @@ def test_state_bytes_equal_rclpy_serialisation(stamp_ns, position, effort):
     velocity=st.lists(finite, min_size=6, max_size=6),
 )
 def test_reference_bytes_equal_rclpy_serialisation(stamp_ns, position, velocity):
-    layout = m.REFERENCE_LAYOUT
-    msg = _joint_state(layout, stamp_ns, position=position, velocity=velocity)
-    ours = layout.encode(stamp_ns, position=position, velocity=velocity)
-    _assert_equal_but_padding(ours, serialize_message(msg), layout)
-    assert deserialize_message(ours, JointState) == msg
+    _assert_joint_state_bytes(m.REFERENCE_LAYOUT, stamp_ns, position=position, velocity=velocity)
 
 
 @pytest.mark.parametrize('limb', range(1, m.N_LIMBS + 1))
 def test_command_bytes_equal_rclpy_serialisation(limb):
     layout = m.COMMAND_LAYOUTS[limb]
-    msg = _joint_state(layout, 123_456_789_012, effort=[0.25, -37.5])
-    ours = layout.encode(123_456_789_012, effort=(0.25, -37.5))
-    _assert_equal_but_padding(ours, serialize_message(msg), layout)
+    ours = _assert_joint_state_bytes(layout, 123_456_789_012, effort=[0.25, -37.5])
     assert m.RawReader('t', layout, JointState, m.command_from_layout, None, None)(ours) == (
         123_456_789_012,
         0.25,
