@@ -195,10 +195,7 @@ class LimbControllerNode(Node):
             # Not the law's outputs (hold, waiting, first tick, or an echo of the hold).
             self._samples_not_applied += 1
             if (self._samples_not_applied - 1) % HOLD_RESTART_SAMPLES:
-                self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=applied))
-                self._last_command = applied
-                self._last_command_from_law = False
-                self._last_stamp_ns = stamp_ns
+                self._send(stamp_ns, applied, from_law=False)
                 self._hold_echoes += 1
                 return
             # Restart from what acts on the limb.
@@ -212,13 +209,16 @@ class LimbControllerNode(Node):
         current, voltage = self._law.step(
             np.array([ref[0]]), np.array([ref[1]]), np.array([macro]), np.array([tip])
         )
-        current_a, voltage_v = float(current[0]), float(voltage[0])
         self._steps += 1
-        self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=(current_a, voltage_v)))
-        self._last_command = (current_a, voltage_v)
-        self._last_command_from_law = True
-        self._last_stamp_ns = stamp_ns
+        self._send(stamp_ns, (float(current[0]), float(voltage[0])), from_law=True)
         self._compute_s.add(time.perf_counter() - start)
+
+    def _send(self, stamp_ns: int, outputs: tuple[float, float], from_law: bool) -> None:
+        """Publish the command (current A, voltage V) answering the sample of ``stamp_ns``."""
+        self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=outputs))
+        self._last_command = outputs
+        self._last_command_from_law = from_law
+        self._last_stamp_ns = stamp_ns
 
     # ---- diagnostics ---------------------------------------------------------------------
 
