@@ -152,7 +152,7 @@ class TickExecutor:
                 wait_set.clear_entities()
                 try:
                     for sub in self._subs:
-                        if not getattr(sub, _POLLED, False):
+                        if not is_polled(sub):
                             wait_set.add_subscription(sub.handle)
                     for tmr in self._tmrs:
                         wait_set.add_timer(tmr.handle)
