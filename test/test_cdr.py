@@ -69,7 +69,7 @@ def test_reference_bytes_equal_rclpy_serialisation(stamp_ns, position, velocity)
 def test_command_bytes_equal_rclpy_serialisation(limb):
     layout = m.COMMAND_LAYOUTS[limb]
     ours = _assert_joint_state_bytes(layout, 123_456_789_012, effort=[0.25, -37.5])
-    assert m.RawReader('t', layout, JointState, m.command_from_layout, None, None)(ours) == (
+    assert m.command_reader(limb, None)(ours) == (
         123_456_789_012,
         0.25,
         -37.5,
@@ -189,9 +189,7 @@ class _Log:
 
 def _state_reader():
     log = _Log()
-    reader = m.RawReader(
-        m.LIMBS_STATE, m.STATE_LAYOUT, JointState, m.state_from_layout, m.state_from_message, log
-    )
+    reader = m.state_reader(log)
     return reader, log
 
 
@@ -252,14 +250,7 @@ def test_a_state_lacking_a_joint_is_refused_naming_it():
 
 
 def test_reader_logs_through_an_rclpy_style_logger(caplog):
-    reader = m.RawReader(
-        m.LIMBS_STATE,
-        m.STATE_LAYOUT,
-        JointState,
-        m.state_from_layout,
-        m.state_from_message,
-        logging.getLogger('test_cdr'),
-    )
+    reader = m.state_reader(logging.getLogger('test_cdr'))
     with caplog.at_level(logging.INFO):
         for _ in range(3):
             assert reader(b'bad') is None
