@@ -112,7 +112,11 @@ def test_bench_soak_samples_every_process_and_the_recorder(ros_processes, tmp_pa
         assert after[0] == pytest.approx(figures['rss_after_warmup_mb'], abs=1e-3), name
     assert isinstance(result['flat'], bool)
     assert result['bag']['messages'] > 1000 and result['bag']['bytes'] > 0
-    assert set(result['exit_codes'].values()) == {0}
+    failed = {name: code for name, code in result['exit_codes'].items() if code != 0}
+    assert not failed, {
+        name: (code, (tmp_path / 'logs' / f'{name}.log').read_text(errors='replace')[-3000:])
+        for name, code in failed.items()
+    }
 
 
 def test_bench_soak_refuses_a_non_positive_duration(capsys):

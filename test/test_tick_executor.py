@@ -118,6 +118,32 @@ def test_a_polled_subscription_waits_in_its_queue_until_taken(rclpy_context):
         node.destroy_node()
 
 
+def test_a_node_without_subscriptions_or_timers_waits_and_serves_its_services(rclpy_context):
+    from std_srvs.srv import Trigger
+
+    from smc_stewart.nodes.tick_executor import TickExecutor
+
+    rclpy = rclpy_context
+    server = rclpy.create_node('tick_executor_bare')
+    server.create_service(Trigger, '/tick_bare_srv', lambda request, response: response)
+    executor = TickExecutor(housekeeping_period_s=0.005)
+    executor.add_node(server)
+    try:
+        start = time.monotonic()
+        assert executor.spin_once(timeout_sec=0.05) is False  # waited, nothing to run
+        assert time.monotonic() - start < 5.0
+        caller = rclpy.create_node('tick_executor_bare_caller')
+        executor.add_node(caller)
+        client = caller.create_client(Trigger, '/tick_bare_srv')
+        assert _spin_until(executor, client.service_is_ready)
+        future = client.call_async(Trigger.Request())
+        assert _spin_until(executor, future.done)
+        caller.destroy_node()
+    finally:
+        executor.shutdown()
+        server.destroy_node()
+
+
 def test_spin_returns_when_the_context_is_shut_down(rclpy_context):
     import threading
 

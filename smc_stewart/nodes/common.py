@@ -11,7 +11,9 @@ a double; core validators do the type checks and name key and value.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable, Sequence
 
 import rclpy
@@ -101,6 +103,30 @@ def make_executor():
     return TickExecutor()
 
 
+_SIGINT_SEEN = threading.Event()
+
+
+def _stop_requested(signum, frame) -> None:
+    """Python's part of a SIGINT: note it (rclpy's handler shuts the context down)."""
+    _SIGINT_SEEN.set()
+
+
+def stop_signals_shut_down_only() -> None:
+    """Make SIGINT end a node process the way SIGTERM does: by the context's shutdown only.
+
+    ``rclpy.init`` installs rclpy's handler, which shuts the context down from rclpy's own
+    thread (the spin then ends) and chains to Python's handler. Python's default SIGINT
+    handler raises KeyboardInterrupt wherever the main thread next checks for signals,
+    which may already be the shutdown path (the bridge's safe hold, destroying the nodes):
+    the process could then die there with exit code -2, its cleanup cut short (the likely
+    cause of one such exit in CI under load), and a second Ctrl-C did that every time.
+    Called before ``rclpy.init``, so that rclpy chains to this handler; main thread only
+    (``signal`` requires it).
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _stop_requested)
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     argv: Sequence[str] | None = None,
@@ -108,11 +134,17 @@ def run_nodes(
 ) -> int:
     """The ros2/demos main() shape for one or several nodes on one executor.
 
-    Ctrl-C (SIGINT) and SIGTERM both end the spin; ``on_shutdown`` runs before the nodes
-    are destroyed (the bridge uses it to put the drives in a safe hold first). A
-    :class:`ConfigError` at start is printed as one line and gives exit code 2.
+    Ctrl-C (SIGINT) and SIGTERM both end the spin, the same way (see
+    :func:`stop_signals_shut_down_only`); ``on_shutdown`` runs before the nodes are destroyed
+    (the bridge uses it to put the drives in a safe hold first) and no further signal can
+    cut it short. A :class:`ConfigError` at start is printed as one line and gives exit
+    code 2.
     """
+    stop_signals_shut_down_only()
     rclpy.init(args=list(sys.argv if argv is None else argv))  # argv[0] is the program
+    if _SIGINT_SEEN.is_set():  # Ctrl-C during rclpy.init, before rclpy's handler was in place
+        rclpy.try_shutdown()
+        return 0
     nodes: list[Node] = []
     executor = None
     code = 0

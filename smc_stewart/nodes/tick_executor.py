@@ -187,8 +187,10 @@ class TickExecutor:
     def _build_wait_set(self):
         self._subs = [s for node in self._nodes for s in node.subscriptions]
         self._tmrs = [t for node in self._nodes for t in node.timers]
+        # At least one slot: rcl refuses to wait on a wait set of no capacity ("wait set is
+        # empty"), which a node with only services (or no entities yet) would have.
         self._wait_set = _rclpy.WaitSet(
-            len(self._subs), 0, len(self._tmrs), 0, 0, 0, self._context.handle
+            max(1, len(self._subs)), 0, len(self._tmrs), 0, 0, 0, self._context.handle
         )
         return self._wait_set
 

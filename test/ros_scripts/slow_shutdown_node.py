@@ -1,0 +1,36 @@
+"""A node process in the shape of the real ones (nodes.common.run_nodes) whose on_shutdown
+takes ``argv[1]`` seconds, like a bridge putting real drives in a safe hold.
+
+Prints ``spinning`` once the spin runs, ``cleanup started`` / ``cleanup done`` around the
+on_shutdown; the test sends signals in between.
+"""
+
+import sys
+import time
+
+from rclpy.node import Node
+
+from smc_stewart.nodes.common import run_nodes
+
+CLEANUP_S = float(sys.argv[1])
+
+
+class Ticking(Node):
+    def __init__(self):
+        super().__init__('slow_shutdown_node')
+        self._said = False
+        self.create_timer(0.001, self._tick)
+
+    def _tick(self):
+        if not self._said:
+            print('spinning', flush=True)
+            self._said = True
+
+
+def _cleanup(nodes):
+    print('cleanup started', flush=True)
+    time.sleep(CLEANUP_S)
+    print('cleanup done', flush=True)
+
+
+sys.exit(run_nodes([Ticking], sys.argv[:1], on_shutdown=_cleanup))
