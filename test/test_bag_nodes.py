@@ -274,3 +274,47 @@ def test_a_write_failure_stops_recording_but_not_the_node(ros_processes, tmp_pat
     assert rec.wait(20) == 1
     report = recover_bag(out)
     assert report.message_count > 0
+
+
+def test_a_second_signal_while_the_bag_closes_does_not_cut_the_close_short(tmp_path):
+    # In process, deterministic: the recorder signals itself, once to stop, and again from
+    # inside close() (a user pressing Ctrl-C twice, a launcher following with SIGTERM).
+    import os
+
+    from rclpy.parameter import Parameter
+
+    from smc_stewart.nodes import recorder
+
+    bag_dir = tmp_path / 'bag'
+    closed = []
+
+    class SignalledTwice(recorder.RecorderNode):
+        def __init__(self):
+            super().__init__([Parameter('output_dir', Parameter.Type.STRING, str(bag_dir))])
+            self.create_timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+        def close(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.1)  # Python runs its signal handlers here, in the main thread
+            super().close()
+            closed.append(True)
+
+    recorder._init(['recorder'])
+    try:
+        code = recorder._run(SignalledTwice)
+    except KeyboardInterrupt:
+        pytest.fail('the second Ctrl-C interrupted closing the bag')
+    assert code == 0
+    assert closed == [True]
+    assert (bag_dir / 'metadata.yaml').is_file()
+    from mcap.reader import make_reader
+
+    files = sorted(bag_dir.glob('*.mcap'))
+    assert files
+    for path in files:  # finished: every file ends with its summary
+        with open(path, 'rb') as f:
+            assert make_reader(f).get_summary() is not None, path
+    with AnyReader([bag_dir]):
+        pass
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

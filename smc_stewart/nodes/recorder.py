@@ -338,11 +338,16 @@ class _StopOnSignals:
 
 
 def _run(make_node, duration_s: float | None = None) -> int:
-    """Spin a recorder until Ctrl-C / SIGTERM (or ``duration_s``), close the bag, exit code."""
+    """Spin a recorder until Ctrl-C / SIGTERM (or ``duration_s``), close the bag, exit code.
+
+    The signal handlers stay in place until the bag is closed: a second Ctrl-C or SIGTERM
+    while the last messages are drained and the summary written is ignored, not a
+    KeyboardInterrupt (or a kill) that would leave the file without its summary.
+    """
     node = None
     executor = TickExecutor()
-    try:
-        with _StopOnSignals() as signals:
+    with _StopOnSignals() as signals:
+        try:
             node = make_node()
             executor.add_node(node)
             deadline = None if duration_s is None else time.monotonic() + duration_s
@@ -352,18 +357,18 @@ def _run(make_node, duration_s: float | None = None) -> int:
                 and (deadline is None or time.monotonic() < deadline)
             ):
                 executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass  # Ctrl-C before the handlers of _StopOnSignals were in place
-    except (BagError, ConfigError) as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            executor.remove_node(node)
-            node.close()
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+        except KeyboardInterrupt:
+            pass  # run outside the main thread: Python's own Ctrl-C handling (no handlers here)
+        except (BagError, ConfigError) as exc:
+            print(f'recorder: {exc}', file=sys.stderr)
+            return 1
+        finally:
+            if node is not None:
+                executor.remove_node(node)
+                node.close()
+                node.destroy_node()
+            executor.shutdown()
+            rclpy.try_shutdown()
     return 1 if node is not None and node.failed else 0
 
 
