@@ -127,6 +127,17 @@ def stop_signals_shut_down_only() -> None:
         signal.signal(signal.SIGINT, _stop_requested)
 
 
+def init_ros(args: Sequence[str]) -> bool:
+    """``rclpy.init(args)`` with :func:`stop_signals_shut_down_only` first; False (and the
+    context shut down again) if a Ctrl-C came during the init, before rclpy's handler."""
+    stop_signals_shut_down_only()
+    rclpy.init(args=list(args))
+    if _SIGINT_SEEN.is_set():
+        rclpy.try_shutdown()
+        return False
+    return True
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     argv: Sequence[str] | None = None,
@@ -140,10 +151,7 @@ def run_nodes(
     cut it short. A :class:`ConfigError` at start is printed as one line and gives exit
     code 2.
     """
-    stop_signals_shut_down_only()
-    rclpy.init(args=list(sys.argv if argv is None else argv))  # argv[0] is the program
-    if _SIGINT_SEEN.is_set():  # Ctrl-C during rclpy.init, before rclpy's handler was in place
-        rclpy.try_shutdown()
+    if not init_ros(sys.argv if argv is None else argv):  # argv[0] is the program
         return 0
     nodes: list[Node] = []
     executor = None

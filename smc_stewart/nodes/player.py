@@ -35,7 +35,7 @@ from smc_stewart.bag.qos import rclpy_qos_from_dicts
 from smc_stewart.bag.reader import BagReader
 from smc_stewart.bag.replay import PlaybackOptions, playback_schedule
 from smc_stewart.core.params import ConfigError, load_params
-from smc_stewart.nodes.common import parse_node_args
+from smc_stewart.nodes.common import init_ros, parse_node_args
 from smc_stewart.nodes.recorder import message_class
 
 __all__ = ['PlayerNode', 'main', 'run_player']
@@ -183,7 +183,8 @@ def run_player(
     params_files: Sequence[str] = (),
 ) -> int:
     """Play a bag until it ends (or Ctrl-C / SIGTERM); return an exit code."""
-    rclpy.init(args=['smc-stewart', *ros_args])
+    if not init_ros(['smc-stewart', *ros_args]):
+        return 0
     overrides = [
         Parameter('bag_path', Parameter.Type.STRING, str(bag)),
         Parameter('rate', Parameter.Type.DOUBLE, float(rate)),
@@ -209,7 +210,7 @@ def _run(make_node) -> int:
     except RuntimeError:
         if rclpy.ok():
             raise
-        # SIGTERM shut the context down while a callback used it (RCLError): a normal stop.
+        # Ctrl-C / SIGTERM shut the context down while a callback used it (RCLError): a stop.
     except (BagError, ConfigError) as exc:
         print(f'player: {exc}', file=sys.stderr)
         return 1
@@ -230,7 +231,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         'config/bag.yaml (bag.playback_*). Example: --ros-args -p bag_path:=run1 -p rate:=2.0',
         argv,
     )
-    rclpy.init(args=args)
+    if not init_ros(args):
+        return 0
     return _run(PlayerNode)
 
 
