@@ -4,6 +4,8 @@ The graph: ``bridge``, ``trajectory`` and six ``limb_controller`` nodes, each in
 process (default), or all on one executor in one process (``composed``). Stopping signals
 the bridge first, so the drives are in the safe hold before any controller goes away, then
 the others; every process is stopped by PID (SIGINT, SIGTERM, SIGKILL after grace periods).
+On Linux the children also get SIGTERM if the launching process ends without stopping them
+(killed, crashed): they run in sessions of their own, out of reach of a signal to its group.
 """
 
 from __future__ import annotations
@@ -23,6 +25,28 @@ LOG = logging.getLogger(__name__)
 N_LIMBS = 6
 STOP_GRACE_S = 5.0  # seconds between SIGINT and SIGTERM
 KILL_GRACE_S = 3.0  # seconds between SIGTERM and SIGKILL
+PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal this process gets when its parent ends
+
+
+def _parent_death_signal():
+    """A ``preexec_fn`` that asks the kernel for SIGTERM when the launcher ends (Linux only;
+    None elsewhere). SIGTERM, not SIGKILL: the bridge still holds the drives and the
+    recorder still closes its bag. ``prctl`` is looked up here, before any fork: the child
+    of a process with middleware threads must not load libraries.
+    """
+    if not sys.platform.startswith('linux'):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    parent = os.getpid()
+
+    def arm() -> None:
+        prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:  # the launcher ended before the request was made
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return arm
 
 
 @dataclass
@@ -100,6 +124,7 @@ class GraphProcesses:
         self._logs: list = []
 
     def start(self) -> None:
+        preexec = _parent_death_signal()
         for spec in self.specs:
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -114,6 +139,7 @@ class GraphProcesses:
                 stderr=stderr,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,  # Ctrl-C reaches us only; we stop them in order
+                preexec_fn=preexec,  # no library loads in the child: _parent_death_signal
             )
             LOG.info('started %s (pid %d)', spec.name, self.procs[spec.name].pid)
 

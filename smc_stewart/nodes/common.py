@@ -10,6 +10,8 @@ a double; core validators do the type checks and name key and value.
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import os
 import signal
 import sys
@@ -104,6 +106,8 @@ def make_executor():
 
 
 _SIGINT_SEEN = threading.Event()
+# Longest wait for the middleware's teardown once a node process stops (bounded_teardown).
+TEARDOWN_TIMEOUT_S = 3.0  # within the launchers' 5 s between SIGINT and SIGTERM
 
 
 def _stop_requested(signum, frame) -> None:
@@ -125,6 +129,27 @@ def stop_signals_shut_down_only() -> None:
     """
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, _stop_requested)
+
+
+@contextlib.contextmanager
+def bounded_teardown(timeout_s: float = TEARDOWN_TIMEOUT_S):
+    """Let the middleware's teardown (destroying nodes, shutting rclpy down) take at most
+    ``timeout_s``; past that, print every thread's stack to stderr and exit with code 1.
+
+    Fast DDS 2.14 (this rmw) can deadlock destroying a participant while remote endpoints
+    of the same graph vanish (seen here when a whole graph stops at once: the main thread
+    spun forever in ``DomainParticipant::set_listener`` under ``rmw_destroy_node``, holding
+    the GIL, while two of its threads waited on each other's mutexes). Such a process
+    ignored every signal but SIGKILL, and one whose launcher was killed first was left
+    running at 76 % of a core. Everything that matters (the bridge's safe hold, the
+    recorder's bag) is done before this; faulthandler's watchdog is a C thread, so it fires
+    even while the main thread holds the GIL.
+    """
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 def init_ros(args: Sequence[str]) -> bool:
@@ -175,13 +200,14 @@ def run_nodes(
     finally:
         if on_shutdown is not None:
             on_shutdown(nodes)
-        for node in nodes:
+        with bounded_teardown():
+            for node in nodes:
+                if executor is not None:
+                    executor.remove_node(node)
+                node.destroy_node()
             if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown()
-        rclpy.try_shutdown()
+                executor.shutdown()
+            rclpy.try_shutdown()
     return code
 
 

@@ -40,7 +40,7 @@ from smc_stewart.bag.schemas import has_leading_stamp, leading_stamp_ns, message
 from smc_stewart.bag.writer import BagWriter, WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
-from smc_stewart.nodes.common import parse_node_args
+from smc_stewart.nodes.common import bounded_teardown, parse_node_args
 from smc_stewart.nodes.tick_executor import TickExecutor
 
 __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
@@ -366,9 +366,11 @@ def _run(make_node, duration_s: float | None = None) -> int:
             if node is not None:
                 executor.remove_node(node)
                 node.close()
-                node.destroy_node()
-            executor.shutdown()
-            rclpy.try_shutdown()
+            with bounded_teardown():  # the bag is closed: only the middleware is left
+                if node is not None:
+                    node.destroy_node()
+                executor.shutdown()
+                rclpy.try_shutdown()
     return 1 if node is not None and node.failed else 0
 
 

@@ -1,5 +1,7 @@
 """A node process in the shape of the real ones (nodes.common.run_nodes) whose on_shutdown
-takes ``argv[1]`` seconds, like a bridge putting real drives in a safe hold.
+takes ``argv[1]`` seconds, like a bridge putting real drives in a safe hold; with
+``hang-teardown`` as ``argv[2]``, destroying the node never returns (as when the middleware
+deadlocks there).
 
 Prints ``spinning`` once the spin runs, ``cleanup started`` / ``cleanup done`` around the
 on_shutdown; the test sends signals in between.
@@ -13,6 +15,7 @@ from rclpy.node import Node
 from smc_stewart.nodes.common import run_nodes
 
 CLEANUP_S = float(sys.argv[1])
+HANG_TEARDOWN = sys.argv[2:] == ['hang-teardown']
 
 
 class Ticking(Node):
@@ -20,6 +23,12 @@ class Ticking(Node):
         super().__init__('slow_shutdown_node')
         self._said = False
         self.create_timer(0.001, self._tick)
+
+    def destroy_node(self):
+        if HANG_TEARDOWN:
+            print('teardown hangs', flush=True)
+            time.sleep(3600)
+        super().destroy_node()
 
     def _tick(self):
         if not self._said:
