@@ -188,7 +188,7 @@ def run_nodes(
             nodes.append(node)
             executor.add_node(node)
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # Ctrl-C / SIGTERM during the spin
         pass
     except RuntimeError:
         if rclpy.ok():

@@ -205,7 +205,7 @@ def _run(make_node) -> int:
     try:
         node = make_node()
         _spin_until_done(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # Ctrl-C / SIGTERM (common.init_ros)
         pass
     except RuntimeError:
         if rclpy.ok():

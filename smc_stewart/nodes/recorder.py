@@ -357,8 +357,6 @@ def _run(make_node, duration_s: float | None = None) -> int:
                 and (deadline is None or time.monotonic() < deadline)
             ):
                 executor.spin_once(timeout_sec=0.1)
-        except KeyboardInterrupt:
-            pass  # run outside the main thread: Python's own Ctrl-C handling (no handlers here)
         except (BagError, ConfigError) as exc:
             print(f'recorder: {exc}', file=sys.stderr)
             return 1
