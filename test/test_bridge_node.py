@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from ros_harness import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -40,10 +41,7 @@ def test_the_true_pose_is_solved_and_published_only_while_someone_subscribes(bri
     received: list[PoseStamped] = []
     reader = rclpy.create_node('true_pose_reader')
     reader.create_subscription(PoseStamped, m.POSE_TRUE, received.append, m.CONTROL_QOS)
-    deadline = time.monotonic() + 10.0
-    while not node._true_pose_pub.get_subscription_count() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert node._true_pose_pub.get_subscription_count() == 1
+    assert wait_for(lambda: node._true_pose_pub.get_subscription_count() == 1, 10.0)
 
     # A subscriber: every tick solves the true pose, from the last solution (here: home).
     true_tip = node._backend.true_tip_position_m()

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_harness import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -16,11 +17,8 @@ SCRIPT = str(Path(__file__).parent / 'ros_scripts' / 'slow_shutdown_node.py')
 
 
 def _wait_for_line(proc, line: str, timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while line not in proc.stdout().splitlines():
-        assert proc.running(), proc.describe()
-        assert time.monotonic() < deadline, proc.describe()
-        time.sleep(0.02)
+    seen = wait_for(lambda: line in proc.stdout().splitlines() or not proc.running(), timeout_s)
+    assert seen and proc.running(), proc.describe()
 
 
 @pytest.mark.parametrize('first', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -68,8 +66,6 @@ def test_the_graph_ends_when_its_launcher_is_killed(ros_processes):
     # launcher only): without a parent-death signal a killed launcher left them running.
     import json
     import os
-
-    from ros_harness import wait_for
 
     script = str(Path(__file__).parent / 'ros_scripts' / 'orphaning_launcher.py')
     launcher = ros_processes.python(script, name='launcher')
