@@ -10,8 +10,9 @@
       move_duration_s: 1.0
       # Rest between the end of one move and the start of the next (s).
       dwell_s: 0.5
-      # Simulated time before the first move starts (s), and after the last one ends.
-      lead_in_s: 0.2
+      # Simulated time before the first move starts (s), and after the last one ends. The
+      # lead-in covers the dual stage's piezo re-centring (control.micro.recentre_s, 0.3 s).
+      lead_in_s: 0.5
       settle_s: 0.3
       # Wall-clock limits: graph start-up (s) and the whole run (s).
       startup_timeout_s: 60.0

@@ -85,7 +85,22 @@
         derivative: backward
         derivative_filter_hz: 0.0
         centre_m: 1.0e-5              # piezo extension held at rest in dual-stage mode (m)
-        feedforward: true             # nominal piezo inverse of the predicted z_ref (see dual_stage.py)
+        # Feed-forward (dual_stage.py _micro_feedforward): the nominal piezo inverse of the
+        # macro stage's tracking error r - q_1 when the voltage acts, from the measured nut
+        # (the tip-aided estimate) through an alpha-beta tracker (alpha_beta.py); `model`:
+        # from the macro observer's free-mass prediction, which lags the friction's
+        # break-away (`bench tracking` platform rows 4-6 nm instead of 2.4-2.5 nm).
+        feedforward: true
+        feedforward_source: measured  # measured | model
+        # Tracker bandwidth (Hz): lower averages more of the 1 nm tip sensor's noise (holding,
+        # slow moves), higher follows the macro errors of fast moves. 15 Hz: platform p_x
+        # 50 um 2.4 nm, limb 1.5 mm sigmoid 5.4 nm; 10 Hz: 2.2 / 6.5 nm; 30 Hz: 2.8 / 3.6 nm
+        # (presets/fine_positioning.yaml for slow fine moves).
+        feedforward_filter_hz: 15.0
+        # After a (re)start the piezo's centre moves from where the piezo stands to centre_m
+        # along a quintic over this time (s), the nut with it (the macro target); 0 = a step
+        # (the nut then runs at its current limit: 1 um of tip error at start-up, 18 nm now).
+        recentre_s: 0.3
         nominal_branch_gain: true     # nominal T_em times the hysteresis branch gain a/(C_tot + a)
       micro_observer:                 # SMC disturbance observer on m_p, c_p, k_p, T_em
         c_per_s: 2000.0

@@ -175,3 +175,53 @@ def test_the_tip_aided_nut_estimate_lets_the_piezo_follow_a_slow_stick_slip_move
     tip_aided, interval = rms('tip_aided'), rms('interval')
     assert tip_aided < 2e-9
     assert tip_aided < 0.4 * interval
+
+
+def test_the_measured_nut_feed_forward_follows_the_friction_break_away(params):
+    """A 22 um limb move in 1 s (the fastest limb of the platform's 50 um p_x move): as the
+    nut breaks away from sticking it lags the macro observer's free-mass prediction by
+    10-20 nm, so a piezo feed-forward from the model leaves that lag to the feedback; from
+    the measured nut (tip-aided estimate, alpha-beta tracked) the piezo takes it at once."""
+    r, rd = sigmoid_profile(22e-6, 1.0, TS, start_s=START_S, total_s=START_S + 1.5)
+    figures = {}
+    for source in ('measured', 'model'):
+        res = simulate_limb(
+            {**params, 'control.micro.feedforward_source': source}, 'smc_dob_dual', r, rd,
+            evaluate_from_s=START_S,
+        )  # fmt: skip
+        break_away = (res.time_s >= START_S) & (res.time_s < START_S + 0.4)
+        figures[source] = (res.rms_error_m[0], np.abs(res.error_m[0, break_away]).max())
+    (rms_measured, max_measured), (rms_model, max_model) = figures['measured'], figures['model']
+    assert rms_measured < 1e-9 and max_measured < 2.5e-9
+    assert rms_measured < 0.6 * rms_model and max_measured < 0.5 * max_model
+
+
+def test_the_piezo_is_recentred_smoothly_at_start_up(params):
+    """Powered up at 0 V, the dual stage moves the piezo to its centre (10 um) and the nut the
+    other way, the tip held on its reference: along the quintic over recentre_s the nut moves
+    gently; as a step of the macro target the nut runs at the current limit and the piezo,
+    behind it by the loop's delay, lets the tip jump by about a micrometre."""
+    r = np.zeros((1, 700))
+
+    def start_up(recentre_s):
+        res = simulate_limb(
+            {**params, 'control.micro.recentre_s': recentre_s}, 'smc_dob_dual', r,
+            np.zeros_like(r),
+        )  # fmt: skip
+        return np.abs(res.error_m[0]), res
+
+    smooth, res = start_up(params['control.micro.recentre_s'])
+    step, _ = start_up(0.0)
+    assert params['control.micro.recentre_s'] == pytest.approx(0.3)
+    assert smooth.max() < 30e-9 < 300e-9 < step.max()
+    assert smooth[500:].max() < 3e-9  # on the reference again 0.2 s after the re-centring
+    z_end = res.piezo_extension_m[0, 500:]
+    assert np.abs(z_end - params['control.micro.centre_m']).max() < 50e-9
+
+
+def test_a_negative_recentring_time_is_refused(params):
+    from smc_stewart.core.dual_stage import make_limb_controller
+    from smc_stewart.core.params import ConfigError
+
+    with pytest.raises(ConfigError, match=r'control\.micro\.recentre_s.*-0\.1'):
+        make_limb_controller({**params, 'control.micro.recentre_s': -0.1}, 1, TS, 'dual_stage')

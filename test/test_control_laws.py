@@ -86,6 +86,20 @@ def test_non_positive_smc_gain_is_refused_naming_the_key(params, key):
         make_limb_controller(params, 1, TS, 'smc_dob_dual')
 
 
+@pytest.mark.parametrize(
+    ('key', 'value'),
+    [
+        ('control.micro.feedforward_source', 'oracle'),
+        ('control.micro.feedforward_filter_hz', 0.0),
+        ('control.micro.feedforward_filter_hz', -15.0),
+    ],
+)
+def test_a_bad_feed_forward_setting_is_refused_naming_the_key(params, key, value):
+    params[key] = value
+    with pytest.raises(ConfigError, match=key.replace('.', r'\.') + '.*' + str(value)):
+        make_limb_controller(params, 1, TS, 'smc_dob_dual')
+
+
 def test_observer_alpha_above_one_is_refused(params):
     params['control.micro_observer.alpha'] = 1.5
     with pytest.raises(ConfigError, match=r'control\.micro_observer\.alpha'):

@@ -16,7 +16,15 @@ disturbance observer (4.2)-(4.9) on its nominal model:
 
 Piezo stroke: the piezo voltage saturates at the amplifier limits with anti-windup; the
 macro loop aims at ``r - c`` with integral action, so in steady state it absorbs the whole
-move and the piezo returns to its centre: a long move never leaves the piezo pinned.
+move and the piezo returns to its centre: a long move never leaves the piezo pinned. After a
+(re)start ``c`` moves from the piezo's extension to ``centre_m`` along a quintic over
+``control.micro.recentre_s`` (:meth:`DualStageController._recentring_centre`), not as a step.
+
+Piezo feed-forward (``control.micro.feedforward*``): the nominal inverse of (5.5) for the
+macro error ``r - q_1`` when the voltage acts, from the measured nut through an alpha-beta
+tracker (default) or from the macro observer's model
+(:meth:`DualStageController._micro_feedforward`); the SMC and the micro observer correct the
+rest.
 
 Modes (:func:`make_limb_controller`): ``smc_dob_dual`` (alias ``dual_stage``),
 ``smc_dob_single`` (``single_stage``: ball-screw only, piezo held at a fixed voltage),
@@ -37,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from smc_stewart.core.alpha_beta import AlphaBetaPredictor
 from smc_stewart.core.ball_screw import BallScrewParams
 from smc_stewart.core.disturbance_observer import NominalModel, SmcDisturbanceObserver
 from smc_stewart.core.encoder_estimate import EncoderIntervalEstimate, TipAidedNutEstimate
@@ -52,8 +61,10 @@ from smc_stewart.core.params import (
 from smc_stewart.core.pid import DiscretePid, PidGains
 from smc_stewart.core.piezo import PiezoParams
 from smc_stewart.core.smc import DiscreteSmc, SmcGains
+from smc_stewart.core.trajectory import QuinticProfile
 
 __all__ = [
+    'FEEDFORWARD_SOURCES',
     'MODES',
     'MODE_ALIASES',
     'MODE_NAMES',
@@ -65,6 +76,8 @@ __all__ = [
 ]
 
 MODES = ('smc_dob_dual', 'smc_dob_single', 'pid_dual', 'pid_single')
+# Where the dual-stage piezo feed-forward takes the nut position from (_micro_feedforward).
+FEEDFORWARD_SOURCES = ('measured', 'model')
 MODE_ALIASES = {'dual_stage': 'smc_dob_dual', 'single_stage': 'smc_dob_single', 'pid': 'pid_dual'}
 # Every name make_limb_controller accepts: the aliases and the modes.
 MODE_NAMES = (*MODE_ALIASES, *MODES)
@@ -106,10 +119,13 @@ class LimbControlConfig:
     voltage_min_v: float
     voltage_max_v: float
     centre_m: float
+    recentre_s: float
     transport_delay_samples: int
     single_stage_feedback: str
     single_stage_voltage_v: float
     micro_feedforward: bool
+    micro_feedforward_source: str
+    micro_feedforward_filter_hz: float
     encoder_resolution_m: float
     encoder_estimate: str
     tip_aided_drift_m_per_s: float
@@ -160,6 +176,7 @@ class LimbControlConfig:
             voltage_min_v=vmin,
             voltage_max_v=vmax,
             centre_m=centre,
+            recentre_s=require_float(params, 'control.micro.recentre_s', 0.3, min_value=0.0),
             transport_delay_samples=require_int(
                 params, 'control.transport_delay_samples', min_value=0, max_value=10
             ),
@@ -168,6 +185,19 @@ class LimbControlConfig:
             ),
             single_stage_voltage_v=v_single,
             micro_feedforward=require_bool(params, 'control.micro.feedforward', True),
+            micro_feedforward_source=require_str(
+                params,
+                'control.micro.feedforward_source',
+                'measured',
+                choices=FEEDFORWARD_SOURCES,
+            ),
+            micro_feedforward_filter_hz=require_float(
+                params,
+                'control.micro.feedforward_filter_hz',
+                15.0,
+                min_value=0.0,
+                min_inclusive=False,
+            ),
             encoder_resolution_m=screw.encoder_resolution_m,
             encoder_estimate=require_str(
                 params,
@@ -259,10 +289,21 @@ class DualStageController:
             self._macro_obs = None
             self._micro_obs = None
         self._force_obs = ForceObserver(cfg.piezo, cfg.force_observer, period_s, n)
+        # Dual-stage SMC feed-forward from the measured nut: the macro error r - q_1, tracked.
+        self._macro_error_tracker = None
+        measured_feedforward = cfg.micro_feedforward and cfg.micro_feedforward_source == 'measured'
+        if self.uses_smc and self.dual and measured_feedforward:
+            self._macro_error_tracker = AlphaBetaPredictor(
+                cfg.micro_feedforward_filter_hz, period_s, n
+            )
         # Per-tick constants as 0-d arrays: numpy combines them with (n,) arrays faster than
         # Python floats (same values and roundings).
         self._period_0d = np.array(period_s)
         self._centre_0d = np.array(cfg.centre_m)
+        # Re-centring after a (re)start: the piezo's centre moves from where it stands to
+        # centre_m along a quintic over recentre_s (ticks), the macro target with it.
+        self._recentre_ticks = int(round(cfg.recentre_s / period_s)) if self.dual else 0
+        self._recentre_profile = QuinticProfile()
         self._feedforward_lead_s = np.array((cfg.transport_delay_samples + 1) * period_s)
         self._micro_stiffness = np.array(cfg.micro_model.stiffness_n_per_m)
         self._micro_input_gain = np.array(cfg.micro_model.input_gain)
@@ -314,6 +355,7 @@ class DualStageController:
             qm = self._encoder_estimate.reset(qm)
         elif self._tip_estimate is not None:
             qm = self._tip_estimate.reset(qm, v0, tip)
+        self._centre_start = tip - qm  # the piezo extension now: where re-centring starts
         y1 = qm if self.dual or cfg.single_stage_feedback != 'tip' else tip
         if self.uses_smc:
             # Output = u + compensation (+ feed-forward): start u so that the sum is the
@@ -325,8 +367,11 @@ class DualStageController:
                 self._micro_obs.reset(z0, v0)
                 u0 = v0 - self._micro_obs.compensation()
                 if cfg.micro_feedforward:
+                    # The feed-forward restarts at the extension the piezo has now.
                     um = cfg.micro_model
                     u0 = u0 - um.stiffness_n_per_m * z0 / um.input_gain
+                    if self._macro_error_tracker is not None:
+                        self._macro_error_tracker.reset(z0)
                 self._micro.reset(u0)
             else:
                 self._micro_obs.reset(0.0, 0.0)
@@ -390,8 +435,14 @@ class DualStageController:
         self._last_z = z_meas
         self._force_obs.update(z_meas, applied_v)
 
+        target_rate = rd
         if self.dual:
-            y1, y1_rate, target = qm, macro_rate, r - self._centre_0d
+            y1, y1_rate = qm, macro_rate
+            if self.ticks < self._recentre_ticks:
+                centre, centre_rate = self._recentring_centre()
+                target, target_rate = r - centre, rd - centre_rate
+            else:
+                target = r - self._centre_0d
         elif cfg.single_stage_feedback == 'tip':
             y1, y1_rate, target = tip, tip_rate, r
         else:
@@ -399,10 +450,10 @@ class DualStageController:
         if self.uses_smc:
             self._macro_obs.correct(y1)
             current = self._macro.step(
-                target - y1, rd - y1_rate, offset=self._macro_obs.compensation()
+                target - y1, target_rate - y1_rate, offset=self._macro_obs.compensation()
             )
         else:
-            current = self._macro.step(target - y1, rd - y1_rate)
+            current = self._macro.step(target - y1, target_rate - y1_rate)
 
         if self.dual:
             e2, e2_rate = r - tip, rd - tip_rate
@@ -410,7 +461,7 @@ class DualStageController:
                 self._micro_obs.update(z_meas, applied_v)
                 offset = self._micro_obs.compensation()
                 if cfg.micro_feedforward:
-                    offset = offset + self._micro_feedforward(r, rd, current)
+                    offset = offset + self._micro_feedforward(r, rd, qm, current)
                 voltage = self._micro.step(e2, e2_rate, offset=offset)
             else:
                 voltage = self._micro.step(e2, e2_rate)
@@ -421,17 +472,48 @@ class DualStageController:
         self.ticks += 1
         return current, voltage
 
-    def _micro_feedforward(self, r: np.ndarray, rd: np.ndarray, current: np.ndarray):
+    def _recentring_centre(self) -> tuple[np.ndarray, np.ndarray]:
+        """The piezo centre of this tick while re-centring, and its rate (m, m/s), shape (n,).
+
+        A step of the macro target by ``centre_m - z`` (10 um at a start from 0 V) would drive
+        the nut at its current limit; the piezo, which takes the macro error, would then have
+        to follow a fast nut through the loop's delay (a 1 um tip error at start-up with the
+        measured feed-forward, 130 nm with the model one). Along the quintic the nut moves
+        smoothly and the tip stays on its reference.
+        """
+        duration_s = self._recentre_ticks * self.period_s
+        s, ds, _ = self._recentre_profile.evaluate(self.ticks / self._recentre_ticks)
+        span = self._centre_0d - self._centre_start
+        return self._centre_start + s * span, (ds / duration_s) * span
+
+    def _micro_feedforward(
+        self, r: np.ndarray, rd: np.ndarray, qm: np.ndarray, current: np.ndarray
+    ) -> np.ndarray:
         """Nominal inverse of the piezo for the extension it must have when this command acts.
 
         The voltage computed now acts over ``[k + d, k + d + 1]`` and sets ``z(k + d + 1)``
-        (the piezo is static at the loop rate). The macro position then is predicted with the
-        macro observer's nominal model, its disturbance estimate and the currents in flight
-        (the macro observer smooths the encoder quantisation), the reference by its rate:
-        ``v_ff = k_N (r(k + d + 1) - q1_hat(k + d + 1)) / T_N``.
+        (the piezo is static at the loop rate), which must be the macro stage's tracking
+        error then, ``z_ff = r(k + d + 1) - q_1(k + d + 1)``; ``v_ff = k_N z_ff / T_N`` (5.5).
+
+        ``control.micro.feedforward_source``:
+
+        - ``measured`` (default): ``r - q_1`` from the nut estimate the loop uses (tip-aided:
+          tip sensor minus the piezo model), through an alpha-beta tracker
+          (:mod:`~smc_stewart.core.alpha_beta`, ``feedforward_filter_hz``) that smooths the tip
+          sensor's noise and extrapolates the error's rate over the ``d + 1`` periods;
+        - ``model``: ``r`` advanced by its rate minus the macro observer's nominal-model
+          prediction of the nut (4.2), driven by the currents in flight. The nominal model
+          is a free mass: it misses the friction's pre-sliding and break-away (the nut lags
+          the prediction by 10-20 nm as a slow move starts) and turns current jitter at rest
+          into motion the bristle-held nut does not make.
         """
-        q1_hat = self._macro_obs.predict_position(self._current_line.in_flight() + [current])
-        z_ff = r + self._feedforward_lead_s * rd - q1_hat  # lead (d + 1) T_s
+        tracker = self._macro_error_tracker
+        if tracker is not None:
+            tracker.update(r - qm)
+            z_ff = tracker.predict(self._feedforward_lead_s)
+        else:
+            q1_hat = self._macro_obs.predict_position(self._current_line.in_flight() + [current])
+            z_ff = r + self._feedforward_lead_s * rd - q1_hat  # lead (d + 1) T_s
         return self._micro_stiffness * z_ff / self._micro_input_gain
 
     def diagnostics(self) -> dict[str, Any]:
