@@ -89,7 +89,7 @@
         # macro stage's tracking error r - q_1 when the voltage acts, from the measured nut
         # (the tip-aided estimate) through an alpha-beta tracker (alpha_beta.py); `model`:
         # from the macro observer's free-mass prediction, which lags the friction's
-        # break-away (`bench tracking` platform rows 4-6 nm instead of 2.4-2.5 nm).
+        # break-away (`bench tracking` platform rows 3.6-5.8 nm instead of 2.4-2.5 nm).
         feedforward: true
         feedforward_source: measured  # measured | model
         # Tracker bandwidth (Hz): lower averages more of the 1 nm tip sensor's noise (holding,

@@ -83,7 +83,11 @@ def test_dual_stage_beats_single_stage_on_thesis_sigmoids(params, amplitude_m):
     single, _ = _sigmoid_rms(params, 'single_stage', amplitude_m, 1.0)
     assert dual < 15e-9
     assert single > 10.0 * dual
-    assert res.diagnostics['micro_saturation_count'] == [0]
+    # The piezo never runs out of stroke in the move (at start-up, from 0 V, the re-centring
+    # begins at the amplifier's 0 V floor for a few samples).
+    v = res.voltage_v[0, res.window]
+    assert params['plant.piezo.voltage_min_v'] < v.min()
+    assert v.max() < params['plant.piezo.voltage_max_v']
 
 
 def test_smc_with_observer_beats_pid_where_friction_dominates(params):
@@ -107,7 +111,8 @@ def test_long_fast_move_never_leaves_the_piezo_pinned(params):
     # 3 mm in 0.3 s: the macro lags by more than the piezo stroke, the piezo saturates
     # (anti-windup) and re-centres once the macro catches up
     rms, res = _sigmoid_rms(params, 'dual_stage', 3e-3, 0.3, tail_s=1.5)
-    assert res.diagnostics['micro_saturation_count'][0] > 0
+    v = res.voltage_v[0, res.window]
+    assert v.max() >= params['plant.piezo.voltage_max_v']  # out of stroke in the move
     z_end = res.piezo_extension_m[0, -200:]
     assert np.all(np.abs(z_end - params['control.micro.centre_m']) < 1e-6)
     assert np.max(np.abs(res.error_m[0, -200:])) < 20e-9
@@ -140,14 +145,15 @@ def test_restart_from_the_applied_outputs_is_bumpless(mode):
 
 @pytest.mark.parametrize('mode', ['dual_stage', 'single_stage'])
 def test_the_encoder_interval_estimate_stops_the_nut_hunting_at_rest(params, mode):
-    """A held limb: raw 16.5 nm counts make the SMC + observer hunt, the estimate does not."""
-    r = np.full((1, 2000), 5e-6)
-    rest = slice(1000, None)
+    """A held limb: raw 16.5 nm counts make the SMC + observer hunt, the estimate does not
+    (judged from 1.5 s: the start-up's re-centring and 5 um step have settled)."""
+    r = np.full((1, 3000), 5e-6)
+    rest = slice(1500, None)
 
     def at_rest(estimate):
         res = simulate_limb(
             {**params, 'control.macro.encoder_estimate': estimate}, mode, r, np.zeros_like(r),
-            evaluate_from_s=1.0,
+            evaluate_from_s=1.5,
         )  # fmt: skip
         nut_steps = np.diff(res.macro_position_m[0, rest])
         return float(res.rms_error_m[0]), float(np.sqrt(np.mean(nut_steps**2)))

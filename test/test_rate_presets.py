@@ -46,4 +46,6 @@ def test_at_2khz_the_dual_stage_tracks_a_thesis_sigmoid_as_at_1khz(params_2khz):
     single, _ = _sigmoid_rms(params_2khz, 'single_stage', 1.0e-3)
     assert dual < 15e-9  # the 1 kHz test's bound (test_control_closed_loop.py)
     assert single > 10.0 * dual
-    assert res.diagnostics['micro_saturation_count'] == [0]
+    v = res.voltage_v[0, res.window]  # the piezo never runs out of stroke in the move
+    assert params_2khz['plant.piezo.voltage_min_v'] < v.min()
+    assert v.max() < params_2khz['plant.piezo.voltage_max_v']
