@@ -86,8 +86,11 @@ def run_rate_benchmark(
 
     try:
         graph.start()
+        # Up once the bridge has run; an overloaded graph may already have tripped the
+        # watchdog (running -> holding) before its first report: re-enabled below.
         running = spin_for(
-            startup_timeout_s, lambda: bridge.get('state') == 'running' or bool(graph.exited())
+            startup_timeout_s,
+            lambda: bridge.get('state') in ('running', 'holding') or bool(graph.exited()),
         )
         if graph.exited():
             raise RuntimeError(
