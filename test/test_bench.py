@@ -35,16 +35,15 @@ def test_platform_rows_cover_every_controller_and_dual_stage_wins(params):
     by = {(r.scenario, r.controller): r for r in rows}
     for scenario in ('platform_px_0.2mm', 'platform_px_0.1mm', 'platform_px_50um'):
         pid_single = by[scenario, 'pid_single'].rms_error_m
-        assert by[scenario, 'smc_dob_dual'].rms_error_m < pid_single
+        dual = by[scenario, 'smc_dob_dual'].rms_error_m
+        assert dual < pid_single
         # issue 7: SMC + observer at least 3x better than PID where friction dominates
         assert 3 * by[scenario, 'smc_dob_single'].rms_error_m < pid_single
+        # with the measured-nut feed-forward, every platform row within 3 nm and at least 12x
+        # better than the single stage (20x: the fine-positioning preset, below)
+        assert dual <= 3e-9 and 12 * dual <= by[scenario, 'smc_dob_single'].rms_error_m
     # issue 7: the platform's 50 um move within 10 nm RMS with the dual stage
     assert by['platform_px_50um', 'smc_dob_dual'].rms_error_m <= 10e-9
-    # ... and, with the measured-nut feed-forward, every platform row within 3 nm and at least
-    # 12x better than the single stage (20x: the fine-positioning preset, below)
-    for scenario in ('platform_px_0.2mm', 'platform_px_0.1mm', 'platform_px_50um'):
-        dual = by[scenario, 'smc_dob_dual'].rms_error_m
-        assert dual <= 3e-9 and 12 * dual <= by[scenario, 'smc_dob_single'].rms_error_m
     assert all(math.isfinite(r.rms_error_m) and r.max_error_m >= r.rms_error_m for r in rows)
 
 
@@ -52,21 +51,17 @@ def test_platform_rows_cover_every_controller_and_dual_stage_wins(params):
 def test_the_fine_positioning_preset_is_20x_better_than_single_stage_at_50um():
     """issue 7's 20x on platform_px_50um, with config/presets/fine_positioning.yaml (quieter
     holding and slow moves; the defaults trade some of it for fast moves)."""
-    from smc_stewart.benchmarks.tracking import HOLD_BEFORE_S, platform_move
+    from smc_stewart.benchmarks.tracking import platform_move, platform_row
     from smc_stewart.core.params import config_dir
-    from smc_stewart.core.simulation import simulate_limb
 
     fine = load_params(
         ['system', 'platform', 'limb'], [config_dir() / 'presets' / 'fine_positioning.yaml']
     )
     move = platform_move(fine, 50e-6)
-    rms = {}
-    for mode in ('smc_dob_dual', 'smc_dob_single'):
-        res = simulate_limb(
-            fine, mode, move.elongation_m, move.rate_m_s, evaluate_from_s=HOLD_BEFORE_S
-        )
-        error = move.position_error_m(res.tip_position_m.T)[res.window]
-        rms[mode] = float(np.sqrt(np.mean(error**2)))
+    rms = {
+        mode: platform_row(fine, 'platform_px_50um', move, mode).rms_error_m
+        for mode in ('smc_dob_dual', 'smc_dob_single')
+    }
     assert rms['smc_dob_dual'] < 1.85e-9
     assert 20 * rms['smc_dob_dual'] <= rms['smc_dob_single']
 

@@ -151,26 +151,34 @@ def platform_move(params: Mapping[str, Any], px_m: float) -> PlatformMove:
     return PlatformMove(geometry, home, move.duration_s, sample, elongation.T, rate.T)
 
 
+PLATFORM_SCENARIOS = (
+    ('platform_px_0.2mm', 0.2e-3),
+    ('platform_px_0.1mm', 0.1e-3),
+    ('platform_px_50um', 50e-6),
+)
+
+
+def platform_row(
+    params: Mapping[str, Any], scenario: str, move: PlatformMove, mode: str,
+    traces: dict | None = None,
+) -> Row:  # fmt: skip
+    """One platform row: ``move`` (:func:`platform_move`) with every limb in ``mode``."""
+    res = simulate_limb(
+        params, mode, move.elongation_m, move.rate_m_s, evaluate_from_s=HOLD_BEFORE_S
+    )  # fmt: skip
+    error = move.position_error_m(res.tip_position_m.T)[res.window]
+    _keep(traces, scenario, mode, res.time_s, error, res.window,
+          (HOLD_BEFORE_S, HOLD_BEFORE_S + move.duration_s))  # fmt: skip
+    return Row(scenario, mode, float(np.sqrt(np.mean(error**2))), float(error.max()),
+               'platform position (FK of true limb lengths)')  # fmt: skip
+
+
 def platform_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
     """The platform p_x rows; ``traces`` (optional) receives each row's error signal."""
     rows = []
-    for name, px in (
-        ('platform_px_0.2mm', 0.2e-3),
-        ('platform_px_0.1mm', 0.1e-3),
-        ('platform_px_50um', 50e-6),
-    ):
+    for name, px in PLATFORM_SCENARIOS:
         move = platform_move(params, px)
-        for mode in LIMB_CONTROLLERS:
-            res = simulate_limb(
-                params, mode, move.elongation_m, move.rate_m_s, evaluate_from_s=HOLD_BEFORE_S
-            )  # fmt: skip
-            error = move.position_error_m(res.tip_position_m.T)[res.window]
-            _keep(traces, name, mode, res.time_s, error, res.window,
-                  (HOLD_BEFORE_S, HOLD_BEFORE_S + move.duration_s))  # fmt: skip
-            rows.append(
-                Row(name, mode, float(np.sqrt(np.mean(error**2))), float(error.max()),
-                    'platform position (FK of true limb lengths)')
-            )  # fmt: skip
+        rows += [platform_row(params, name, move, mode, traces) for mode in LIMB_CONTROLLERS]
     return rows
 
 

@@ -303,6 +303,7 @@ class DualStageController:
         # Re-centring after a (re)start: the piezo's centre moves from where it stands to
         # centre_m along a quintic over recentre_s (ticks), the macro target with it.
         self._recentre_ticks = int(round(cfg.recentre_s / period_s)) if self.dual else 0
+        self._recentre_duration_s = self._recentre_ticks * period_s
         self._recentre_profile = QuinticProfile()
         self._feedforward_lead_s = np.array((cfg.transport_delay_samples + 1) * period_s)
         self._micro_stiffness = np.array(cfg.micro_model.stiffness_n_per_m)
@@ -355,7 +356,9 @@ class DualStageController:
             qm = self._encoder_estimate.reset(qm)
         elif self._tip_estimate is not None:
             qm = self._tip_estimate.reset(qm, v0, tip)
-        self._centre_start = tip - qm  # the piezo extension now: where re-centring starts
+        z0 = tip - qm  # the piezo extension now: where re-centring starts
+        self._centre_start = z0
+        self._centre_span = self._centre_0d - z0
         y1 = qm if self.dual or cfg.single_stage_feedback != 'tip' else tip
         if self.uses_smc:
             # Output = u + compensation (+ feed-forward): start u so that the sum is the
@@ -363,7 +366,6 @@ class DualStageController:
             self._macro_obs.reset(y1, i0)
             self._macro.reset(i0 - self._macro_obs.compensation())
             if self.dual:
-                z0 = tip - qm
                 self._micro_obs.reset(z0, v0)
                 u0 = v0 - self._micro_obs.compensation()
                 if cfg.micro_feedforward:
@@ -481,10 +483,9 @@ class DualStageController:
         measured feed-forward, 130 nm with the model one). Along the quintic the nut moves
         smoothly and the tip stays on its reference.
         """
-        duration_s = self._recentre_ticks * self.period_s
         s, ds, _ = self._recentre_profile.evaluate(self.ticks / self._recentre_ticks)
-        span = self._centre_0d - self._centre_start
-        return self._centre_start + s * span, (ds / duration_s) * span
+        span = self._centre_span
+        return self._centre_start + s * span, (ds / self._recentre_duration_s) * span
 
     def _micro_feedforward(
         self, r: np.ndarray, rd: np.ndarray, qm: np.ndarray, current: np.ndarray
