@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -44,7 +43,7 @@ def build(out_dir: Path) -> Path:
     py_name = sysconfig.get_config_var('LDLIBRARY').removeprefix('lib').split('.so')[0]
     exe = out_dir / 'probe'
     cmd = [
-        shutil.which('cc') or 'cc', '-O2', '-Wno-unused-result', '-o', str(exe), str(SOURCE),
+        'cc', '-O2', '-Wno-unused-result', '-o', str(exe), str(SOURCE),
         *include, f'-L{prefix / "lib"}', f'-Wl,-rpath,{prefix / "lib"}', f'-Wl,-rpath,{py_lib}',
         *[f'-Wl,-rpath-link,{d}' for d in vendored], '-Wl,--allow-shlib-undefined',
         '-Wl,--no-as-needed', f'-L{py_lib}', f'-l{py_name}', '-lrcl', '-lrmw', '-lrcutils',
@@ -75,18 +74,15 @@ def main() -> int:
             limb = self.app_args[0]
             return [str(exe), limb, str(work / f'command_{limb}.bin')]
 
-    real_specs = launcher.graph_specs
-
     def specs(*a, **k):
         return [
             ProbeSpec(s.name, 'probe', [], [s.name.rsplit('_', 1)[1]])
             if s.name.startswith('limb_controller_')
             else s
-            for s in real_specs(*a, **k)
+            for s in launcher.graph_specs(*a, **k)
         ]
 
-    launcher.graph_specs = specs
-    result = rate.run_rate_benchmark(args.rate, args.duration, False, [], work)
+    result = rate.run_rate_benchmark(args.rate, args.duration, False, [], work, specs=specs)
     result['probe_cpu_per_state'] = [
         line.strip()
         for limb in range(1, m.N_LIMBS + 1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import yaml
@@ -36,8 +36,13 @@ def run_rate_benchmark(
     params_files: Sequence[str],
     work_dir: Path,
     startup_timeout_s: float = 120.0,
+    specs: Callable[..., list] | None = None,
 ) -> dict:
-    """Run the graph in real time at ``rate_hz`` for ``duration_s``; the figures as a dict."""
+    """Run the graph in real time at ``rate_hz`` for ``duration_s``; the figures as a dict.
+
+    ``specs`` (default :func:`smc_stewart.launcher.graph_specs`, same arguments) makes the
+    processes, e.g. with some replaced (``scripts/bench_rate_c_probes.py``).
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.signals import SignalHandlerOptions
@@ -53,8 +58,9 @@ def run_rate_benchmark(
             {'/**': {'ros__parameters': {'rate_hz': float(rate_hz), 'diagnostics_period_s': 0.5}}}
         )
     )
+    make_specs = graph_specs if specs is None else specs
     graph = GraphProcesses(
-        graph_specs([*params_files, str(override)], composed=composed), log_dir=work_dir / 'logs'
+        make_specs([*params_files, str(override)], composed=composed), log_dir=work_dir / 'logs'
     )
     bridge: dict[str, str] = {}
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
