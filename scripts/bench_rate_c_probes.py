@@ -1,7 +1,15 @@
-"""``bench rate`` with the six limb controllers replaced by a C program that does only their
-messaging: how much a compiled controller shell would buy on this machine.
+"""``bench rate`` with nodes replaced by a C program that does only their messaging: how much
+compiled shells would buy on this machine, and the floor of the graph's messaging itself.
 
-Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S]``.
+Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S] [--all]``.
+
+Default: the six limb controllers are probes, the bridge and the trajectory the real Python
+nodes, and the JSON is ``smc-stewart bench rate``'s. ``--all``: every process of the graph is
+a probe (bridge, trajectory, six controllers: the same topics, message sizes, QoS and
+process count, no computation); the probe bridge counts on-time ticks, period jitter and
+command latency as the Python bridge does and the JSON is its figures plus every process's
+CPU share: what the separate-process design costs on this machine before any of our code
+runs.
 
 ``scripts/rcl_probe/probe.c`` is built with the system C compiler against the rcl headers and
 libraries the ROS 2 wheels install into the venv (``include/``, ``lib/``; rclcpp is not on
@@ -22,6 +30,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,32 +56,104 @@ def build(out_dir: Path) -> Path:
         *include, f'-L{prefix / "lib"}', f'-Wl,-rpath,{prefix / "lib"}', f'-Wl,-rpath,{py_lib}',
         *[f'-Wl,-rpath-link,{d}' for d in vendored], '-Wl,--allow-shlib-undefined',
         '-Wl,--no-as-needed', f'-L{py_lib}', f'-l{py_name}', '-lrcl', '-lrmw', '-lrcutils',
-        '-lsensor_msgs__rosidl_typesupport_c', '-lrosidl_runtime_c',
+        '-lsensor_msgs__rosidl_typesupport_c', '-lgeometry_msgs__rosidl_typesupport_c',
+        '-lrosidl_runtime_c', '-lm',
     ]  # fmt: skip
     subprocess.run(cmd, check=True, stderr=subprocess.DEVNULL)
     os.environ['LD_LIBRARY_PATH'] = os.pathsep.join(
         [str(prefix / 'lib'), *map(str, vendored), os.environ.get('LD_LIBRARY_PATH', '')]
     )
+    # Templates of the graph's per-tick messages, encoded by the package's own layouts.
     for limb in range(1, m.N_LIMBS + 1):
         (out_dir / f'command_{limb}.bin').write_bytes(
             m.COMMAND_LAYOUTS[limb].encode(0, effort=[0.0, 38.2])
         )
+    six, twelve = [0.0] * m.N_LIMBS, [0.0] * (2 * m.N_LIMBS)
+    (out_dir / 'state.bin').write_bytes(m.STATE_LAYOUT.encode(0, position=twelve, effort=twelve))
+    (out_dir / 'reference.bin').write_bytes(
+        m.REFERENCE_LAYOUT.encode(0, position=six, velocity=six)
+    )
+    (out_dir / 'pose.bin').write_bytes(m.POSE_LAYOUT.encode(0, [0.0, 0.0, 0.25], [0, 0, 0, 1]))
     return exe
+
+
+def run_all_probes(
+    exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float]
+) -> dict:
+    """Every process of the graph a probe; the probe bridge's figures and the CPU shares.
+
+    ``work_us``: CPU burnt per tick by the ``bridge``, the ``trajectory`` and each
+    ``controller`` (a compiled node's computation, emulated).
+    """
+    warmup_s = 3.0  # discovery and the first samples
+    argv = {
+        'bridge': ['bridge', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}']
+        + [str(work / 'state.bin'), str(work / 'pose.bin'), f'{work_us["bridge"]:g}'],
+        'trajectory': ['trajectory', f'{rate_hz:g}']
+        + [str(work / 'reference.bin'), str(work / 'pose.bin'), f'{work_us["trajectory"]:g}'],
+    }
+    for limb in range(1, m.N_LIMBS + 1):
+        argv[f'limb_controller_{limb}'] = [
+            'controller', str(limb), str(work / f'command_{limb}.bin'),
+            f'{work_us["controller"]:g}',
+        ]  # fmt: skip
+
+    @dataclass
+    class Probe(launcher.ProcessSpec):
+        def command(self) -> list[str]:
+            return [str(exe), *self.app_args]
+
+    graph = launcher.GraphProcesses(
+        [Probe(name, 'probe', [], args) for name, args in argv.items()], log_dir=work / 'logs'
+    )
+    graph.start()
+    try:
+        time.sleep(warmup_s)
+        cpu0 = {name: rate._cpu_s(pid) for name, pid in graph.pids().items()}
+        t0 = time.monotonic()
+        bridge = graph.procs['bridge']
+        bridge.wait(duration_s + 60.0)  # it exits after its window
+        wall = time.monotonic() - t0
+        cpu1 = {name: rate._cpu_s(pid) for name, pid in graph.pids().items()}
+    finally:
+        graph.stop()
+    log = (work / 'logs' / 'bridge.log').read_text().splitlines()
+    result = json.loads(next(line for line in log if line.startswith('{')))
+    result['cpu_share'] = {
+        name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1 if name != 'bridge'
+    }
+    result['cpu_share']['bridge'] = result.pop('bridge_cpu_share')
+    result['work_us'] = work_us
+    result['cores'] = os.cpu_count()
+    return result
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--duration', type=float, default=10.0)
+    parser.add_argument(
+        '--all', action='store_true', help='every process a probe (the messaging floor)'
+    )
+    roles = ('bridge', 'trajectory', 'controller')
+    for role in roles:
+        parser.add_argument(
+            f'--{role}-work-us', type=float, default=0.0, metavar='US',
+            help=f'with --all: CPU the {role} probe burns per tick (emulated computation)',
+        )  # fmt: skip
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix='smc_stewart_c_probes_'))
     exe = build(work)
+    if args.all:
+        work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
+        print(json.dumps(run_all_probes(exe, work, args.rate, args.duration, work_us), indent=1))
+        return 0
 
     @dataclass
     class ProbeSpec(launcher.ProcessSpec):
         def command(self) -> list[str]:
             limb = self.app_args[0]
-            return [str(exe), limb, str(work / f'command_{limb}.bin')]
+            return [str(exe), 'controller', limb, str(work / f'command_{limb}.bin')]
 
     def specs(*a, **k):
         return [

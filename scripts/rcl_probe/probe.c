@@ -1,76 +1,167 @@
-// Messaging probe: a limb controller's per-tick DDS traffic in C against rcl, without the
-// control law (built and run by scripts/bench_rate_c_probes.py; measurement only, not part of
-// the package).
-// Subscribes /limbs/state and /limbs/reference (reliable, depth 10), and for every state
-// publishes /limb_<i>/command: a pre-encoded JointState template with the state's stamp.
+// Messaging probes: the per-tick DDS traffic of the graph's nodes in C against rcl, without
+// their computation (built and run by scripts/bench_rate_c_probes.py; measurement only, not
+// part of the package). Every message is a pre-encoded CDR template (encoded by the package's
+// own layouts) whose header stamp is overwritten; QoS as the graph's CONTROL_QOS (reliable,
+// keep last 10, volatile).
+//
+//   probe controller LIMB COMMAND.bin
+//       subscribes /limbs/state (waited on) and /limbs/reference (polled, as the Python
+//       controller does), answers every state on /limb_<LIMB>/command with the state's stamp.
+//   probe trajectory RATE_HZ REFERENCE.bin POSE.bin
+//       a timer publishing /limbs/reference and /platform/pose_reference every period.
+//   probe bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin
+//       a timer publishing /limbs/state and /platform/pose every period; at each tick it takes
+//       the commands that arrived and counts the tick on time if all six answer the previous
+//       state, as the Python bridge does; after WARMUP_S it measures for WINDOW_S and prints
+//       the figures as one JSON object on stdout, then exits.
+//
+// A trailing WORK_US (default 0) makes a role burn that much CPU per tick (per state for a
+// controller) before it publishes: the computation of a compiled node, emulated.
+// Each role prints its CPU per tick (or per state) on stderr when it ends.
 #include <rcl/rcl.h>
 #include <rcl/error_handling.h>
 #include <rmw/rmw.h>
 #include <rosidl_runtime_c/message_type_support_struct.h>
 #include <sensor_msgs/msg/joint_state.h>
+#include <geometry_msgs/msg/pose_stamped.h>
+#include <errno.h>
+#include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#define N_LIMBS 6
+#define RING 256
+
 static volatile sig_atomic_t stop = 0;
 static void on_signal(int s) { (void)s; stop = 1; }
 
 #define CHECK(x) do { rcl_ret_t r_ = (x); if (r_ != RCL_RET_OK) { \
-  fprintf(stderr, "%s failed: %s\n", #x, rcl_get_error_string().str); return 1; } } while (0)
+  fprintf(stderr, "%s failed: %s\n", #x, rcl_get_error_string().str); exit(1); } } while (0)
 
-int main(int argc, char **argv) {
-  if (argc < 3) { fprintf(stderr, "usage: probe LIMB TEMPLATE.bin\n"); return 2; }
-  int limb = atoi(argv[1]);
-  FILE *f = fopen(argv[2], "rb");
-  if (!f) { perror("template"); return 2; }
-  static uint8_t tmpl[512];
-  size_t tlen = fread(tmpl, 1, sizeof tmpl, f);
-  fclose(f);
-  signal(SIGINT, on_signal);
-  signal(SIGTERM, on_signal);
+static rcl_context_t ctx;
+static rcl_node_t node;
+static rcl_allocator_t alloc;
+static rmw_qos_profile_t qos;
 
-  rcl_allocator_t alloc = rcl_get_default_allocator();
+static const rosidl_message_type_support_t *joint_state_ts(void) {
+  return ROSIDL_GET_MSG_TYPE_SUPPORT(sensor_msgs, msg, JointState);
+}
+static const rosidl_message_type_support_t *pose_ts(void) {
+  return ROSIDL_GET_MSG_TYPE_SUPPORT(geometry_msgs, msg, PoseStamped);
+}
+
+static int64_t now_ns(clockid_t clock) {
+  struct timespec t;
+  clock_gettime(clock, &t);
+  return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+static void start(const char *name) {
+  alloc = rcl_get_default_allocator();
   rcl_init_options_t io = rcl_get_zero_initialized_init_options();
   CHECK(rcl_init_options_init(&io, alloc));
-  rcl_context_t ctx = rcl_get_zero_initialized_context();
+  ctx = rcl_get_zero_initialized_context();
   CHECK(rcl_init(0, NULL, &io, &ctx));
-  rcl_node_t node = rcl_get_zero_initialized_node();
+  node = rcl_get_zero_initialized_node();
   rcl_node_options_t no = rcl_node_get_default_options();
-  char name[32];
-  snprintf(name, sizeof name, "probe_%d", limb);
   CHECK(rcl_node_init(&node, name, "", &ctx, &no));
-  const rosidl_message_type_support_t *ts =
-    ROSIDL_GET_MSG_TYPE_SUPPORT(sensor_msgs, msg, JointState);
-  rmw_qos_profile_t qos = rmw_qos_profile_default;  // reliable, keep last 10, volatile
+  qos = rmw_qos_profile_default;  // reliable, keep last, volatile
   qos.depth = 10;
+  signal(SIGINT, on_signal);
+  signal(SIGTERM, on_signal);
+}
 
-  rcl_subscription_t state = rcl_get_zero_initialized_subscription();
+static rcl_subscription_t subscribe(const rosidl_message_type_support_t *ts, const char *topic) {
+  rcl_subscription_t sub = rcl_get_zero_initialized_subscription();
   rcl_subscription_options_t so = rcl_subscription_get_default_options();
   so.qos = qos;
-  CHECK(rcl_subscription_init(&state, &node, ts, "/limbs/state", &so));
-  rcl_subscription_t ref = rcl_get_zero_initialized_subscription();
-  CHECK(rcl_subscription_init(&ref, &node, ts, "/limbs/reference", &so));
+  CHECK(rcl_subscription_init(&sub, &node, ts, topic, &so));
+  return sub;
+}
+
+static rcl_publisher_t advertise(const rosidl_message_type_support_t *ts, const char *topic) {
   rcl_publisher_t pub = rcl_get_zero_initialized_publisher();
   rcl_publisher_options_t po = rcl_publisher_get_default_options();
   po.qos = qos;
-  char topic[32];
-  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
   CHECK(rcl_publisher_init(&pub, &node, ts, topic, &po));
+  return pub;
+}
 
+// A serialized message holding the template file's bytes.
+static rcl_serialized_message_t load(const char *path) {
+  rcl_serialized_message_t msg = rmw_get_zero_initialized_serialized_message();
+  if (rmw_serialized_message_init(&msg, 4096, &alloc)) exit(1);
+  FILE *f = fopen(path, "rb");
+  if (!f) { perror(path); exit(2); }
+  msg.buffer_length = fread(msg.buffer, 1, msg.buffer_capacity, f);
+  fclose(f);
+  return msg;
+}
+
+static rcl_serialized_message_t buffer(void) {
+  rcl_serialized_message_t msg = rmw_get_zero_initialized_serialized_message();
+  if (rmw_serialized_message_init(&msg, 4096, &alloc)) exit(1);
+  return msg;
+}
+
+// header.stamp (int32 sec, uint32 nanosec) right after the 4-byte CDR encapsulation header.
+static void put_stamp(rcl_serialized_message_t *msg, int64_t ns) {
+  int32_t sec = (int32_t)(ns / 1000000000LL);
+  uint32_t nsec = (uint32_t)(ns % 1000000000LL);
+  memcpy(msg->buffer + 4, &sec, 4);
+  memcpy(msg->buffer + 8, &nsec, 4);
+}
+static int64_t get_stamp(const rcl_serialized_message_t *msg) {
+  int32_t sec;
+  uint32_t nsec;
+  memcpy(&sec, msg->buffer + 4, 4);
+  memcpy(&nsec, msg->buffer + 8, 4);
+  return (int64_t)sec * 1000000000LL + nsec;
+}
+
+static void report_cpu(const char *who, long n, const char *per) {
+  double cpu = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9;
+  fprintf(stderr, "%s: %ld %ss, %.3f s CPU, %.1f us per %s\n", who, n, per, cpu,
+          n ? 1e6 * cpu / n : 0.0, per);
+}
+
+// Sleep until the next grid point of the period after *next_ns; ticks skipped when late.
+static long sleep_until(int64_t *next_ns, int64_t period_ns) {
+  struct timespec t = {(time_t)(*next_ns / 1000000000LL), (long)(*next_ns % 1000000000LL)};
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL) == EINTR && !stop) {}
+  int64_t now = now_ns(CLOCK_MONOTONIC);
+  *next_ns += period_ns;
+  long skipped = 0;
+  if (*next_ns <= now) {  // behind: as an rcl timer, the next call on the grid, not a burst
+    skipped = (long)((now - *next_ns) / period_ns) + 1;
+    *next_ns += skipped * period_ns;
+  }
+  return skipped;
+}
+
+// Burn ``us`` microseconds of this thread's CPU (a stand-in for a node's computation).
+static double work_us = 0.0;
+static void work(void) {
+  if (work_us <= 0.0) return;
+  int64_t until = now_ns(CLOCK_THREAD_CPUTIME_ID) + (int64_t)(work_us * 1e3);
+  while (now_ns(CLOCK_THREAD_CPUTIME_ID) < until) {}
+}
+
+static int controller(int limb, const char *command_path) {
+  char name[32], topic[32];
+  snprintf(name, sizeof name, "probe_controller_%d", limb);
+  start(name);
+  rcl_subscription_t state = subscribe(joint_state_ts(), "/limbs/state");
+  rcl_subscription_t ref = subscribe(joint_state_ts(), "/limbs/reference");
+  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
+  rcl_publisher_t pub = advertise(joint_state_ts(), topic);
+  rcl_serialized_message_t out = load(command_path), in = buffer(), junk = buffer();
   rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
   CHECK(rcl_wait_set_init(&ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
-  rcl_serialized_message_t in = rmw_get_zero_initialized_serialized_message();
-  rcl_serialized_message_t junk = rmw_get_zero_initialized_serialized_message();
-  rcl_serialized_message_t out = rmw_get_zero_initialized_serialized_message();
-  if (rmw_serialized_message_init(&in, 1024, &alloc) || rmw_serialized_message_init(&junk, 1024, &alloc)
-      || rmw_serialized_message_init(&out, 512, &alloc)) return 1;
-  memcpy(out.buffer, tmpl, tlen);
-  out.buffer_length = tlen;
   long states = 0;
-  struct timespec c0;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
   while (!stop) {
     CHECK(rcl_wait_set_clear(&ws));
     CHECK(rcl_wait_set_add_subscription(&ws, &state, NULL));
@@ -79,22 +170,150 @@ int main(int argc, char **argv) {
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
     while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK) {
-      // the references that arrived meanwhile (polled, as the Python controller does)
       while (rcl_take_serialized_message(&ref, &junk, &info, NULL) == RCL_RET_OK) {}
-      memcpy(out.buffer + 4, in.buffer + 4, 8);  // header.stamp of the state
+      work();
+      put_stamp(&out, get_stamp(&in));
       CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
       states++;
     }
   }
-  struct timespec c1;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
-  double cpu = (c1.tv_sec - c0.tv_sec) + 1e-9 * (c1.tv_nsec - c0.tv_nsec);
-  fprintf(stderr, "probe %d: %ld states, %.3f s CPU, %.1f us per state\n", limb, states, cpu,
-          states ? 1e6 * cpu / states : 0.0);
-  rcl_publisher_fini(&pub, &node);
-  rcl_subscription_fini(&ref, &node);
-  rcl_subscription_fini(&state, &node);
-  rcl_node_fini(&node);
-  rcl_shutdown(&ctx);
+  snprintf(name, sizeof name, "probe controller %d", limb);
+  report_cpu(name, states, "state");
   return 0;
+}
+
+static int trajectory(double rate_hz, const char *reference_path, const char *pose_path) {
+  start("probe_trajectory");
+  rcl_publisher_t ref_pub = advertise(joint_state_ts(), "/limbs/reference");
+  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose_reference");
+  rcl_serialized_message_t ref = load(reference_path), pose = load(pose_path);
+  int64_t period = (int64_t)(1e9 / rate_hz), next = now_ns(CLOCK_MONOTONIC) + period;
+  long ticks = 0;
+  while (!stop) {
+    sleep_until(&next, period);
+    work();
+    int64_t stamp = now_ns(CLOCK_REALTIME);
+    put_stamp(&pose, stamp);
+    put_stamp(&ref, stamp);
+    CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
+    CHECK(rcl_publish_serialized_message(&ref_pub, &ref, NULL));
+    ticks++;
+  }
+  report_cpu("probe trajectory", ticks, "tick");
+  return 0;
+}
+
+static int cmp_double(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+static double percentile(double *v, long n, double q) {
+  if (n == 0) return -1.0;
+  qsort(v, n, sizeof *v, cmp_double);
+  double pos = q / 100.0 * (n - 1);
+  long i = (long)pos;
+  return i + 1 < n ? v[i] + (pos - i) * (v[i + 1] - v[i]) : v[i];
+}
+
+static int bridge(double rate_hz, double warmup_s, double window_s, const char *state_path,
+                  const char *pose_path) {
+  start("probe_bridge");
+  rcl_subscription_t cmd[N_LIMBS];
+  for (int i = 0; i < N_LIMBS; i++) {
+    char topic[32];
+    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
+    cmd[i] = subscribe(joint_state_ts(), topic);
+  }
+  rcl_publisher_t state_pub = advertise(joint_state_ts(), "/limbs/state");
+  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose");
+  rcl_serialized_message_t state = load(state_path), pose = load(pose_path), in = buffer();
+  int64_t period = (int64_t)(1e9 / rate_hz);
+  long n_max = (long)(window_s * rate_hz) + 16;
+  double *periods_us = calloc(n_max, sizeof(double));
+  double *latency_us = calloc(n_max * N_LIMBS, sizeof(double));
+  int64_t stamp_of[RING] = {0}, sent_of[RING] = {0};
+  long cmd_tick[N_LIMBS];
+  for (int i = 0; i < N_LIMBS; i++) cmd_tick[i] = -1;
+  long tick = -1, on_time = 0, late = 0, missed = 0, n_periods = 0, n_latency = 0, window_ticks = 0;
+  int64_t t0 = now_ns(CLOCK_MONOTONIC), begin = t0 + (int64_t)(warmup_s * 1e9);
+  int64_t end = begin + (int64_t)(window_s * 1e9), next = t0 + period, last_wake = 0;
+  double cpu_begin = 0.0;
+  int measuring = 0;
+  while (!stop) {
+    long skipped = sleep_until(&next, period);
+    int64_t wake = now_ns(CLOCK_MONOTONIC);
+    if (!measuring && wake >= begin) {
+      measuring = 1;
+      cpu_begin = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9;
+    } else if (measuring && wake >= end) {
+      break;
+    }
+    rmw_message_info_t info;
+    for (int i = 0; i < N_LIMBS; i++) {
+      while (rcl_take_serialized_message(&cmd[i], &in, &info, NULL) == RCL_RET_OK) {
+        int64_t stamp = get_stamp(&in);
+        for (long k = tick; k > tick - RING && k >= 0; k--) {  // the tick it answers
+          if (stamp_of[k % RING] == stamp) {
+            if (k > cmd_tick[i]) cmd_tick[i] = k;
+            if (measuring && k == tick && info.received_timestamp > 0)
+              latency_us[n_latency++ % (n_max * N_LIMBS)] =
+                (info.received_timestamp - sent_of[k % RING]) * 1e-3;
+            break;
+          }
+        }
+      }
+    }
+    if (measuring) {
+      window_ticks++;
+      missed += skipped;
+      if (last_wake) periods_us[n_periods++ % n_max] = fabs((wake - last_wake) * 1e-3 - period * 1e-3);
+      if (tick >= 0) {
+        int all = 1;
+        for (int i = 0; i < N_LIMBS; i++) all &= cmd_tick[i] >= tick;
+        if (all) on_time++; else late++;
+      }
+    }
+    last_wake = wake;
+    work();
+    tick++;
+    int64_t stamp = now_ns(CLOCK_REALTIME);
+    stamp_of[tick % RING] = stamp;
+    sent_of[tick % RING] = stamp;
+    put_stamp(&state, stamp);
+    put_stamp(&pose, stamp);
+    CHECK(rcl_publish_serialized_message(&state_pub, &state, NULL));
+    CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
+  }
+  double cpu = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9 - cpu_begin;
+  long np = n_periods < n_max ? n_periods : n_max;
+  long nl = n_latency < n_max * N_LIMBS ? n_latency : n_max * N_LIMBS;
+  double jitter_p99 = percentile(periods_us, np, 99);
+  double lat50 = percentile(latency_us, nl, 50), lat99 = percentile(latency_us, nl, 99);
+  printf("{\"rate_hz\": %.1f, \"window_s\": %.2f, \"ticks\": %ld, \"expected_ticks\": %ld, "
+         "\"on_time_ratio\": %.4f, \"missed_ticks\": %ld, \"period_jitter_p99_us\": %.1f, "
+         "\"command_latency_p50_us\": %.1f, \"command_latency_p99_us\": %.1f, "
+         "\"bridge_cpu_share\": %.3f}\n",
+         rate_hz, window_s, window_ticks, (long)(window_s * rate_hz),
+         (on_time + late) ? (double)on_time / (on_time + late) : 0.0, missed, jitter_p99,
+         lat50, lat99, cpu / window_s);
+  fflush(stdout);
+  report_cpu("probe bridge", tick + 1, "tick");
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  const char *usage =
+    "usage: probe controller LIMB COMMAND.bin [WORK_US] |\n"
+    "       trajectory RATE_HZ REFERENCE.bin POSE.bin [WORK_US] |\n"
+    "       bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin [WORK_US]\n";
+  const char *role = argc > 1 ? argv[1] : "";
+  int n = !strcmp(role, "controller") ? 4 : !strcmp(role, "trajectory") ? 5 : 7;
+  if (argc == n + 1) work_us = atof(argv[n]);
+  else if (argc != n) { fputs(usage, stderr); return 2; }
+  if (!strcmp(role, "controller")) return controller(atoi(argv[2]), argv[3]);
+  if (!strcmp(role, "trajectory")) return trajectory(atof(argv[2]), argv[3], argv[4]);
+  if (!strcmp(role, "bridge"))
+    return bridge(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], argv[6]);
+  fputs(usage, stderr);
+  return 2;
 }
