@@ -57,7 +57,7 @@ def build(out_dir: Path) -> Path:
         *[f'-Wl,-rpath-link,{d}' for d in vendored], '-Wl,--allow-shlib-undefined',
         '-Wl,--no-as-needed', f'-L{py_lib}', f'-l{py_name}', '-lrcl', '-lrmw', '-lrcutils',
         '-lsensor_msgs__rosidl_typesupport_c', '-lgeometry_msgs__rosidl_typesupport_c',
-        '-lrosidl_runtime_c', '-lm',
+        '-lrosgraph_msgs__rosidl_typesupport_c', '-lrosidl_runtime_c', '-lm',
     ]  # fmt: skip
     subprocess.run(cmd, check=True, stderr=subprocess.DEVNULL)
     os.environ['LD_LIBRARY_PATH'] = os.pathsep.join(
@@ -74,28 +74,38 @@ def build(out_dir: Path) -> Path:
         m.REFERENCE_LAYOUT.encode(0, position=six, velocity=six)
     )
     (out_dir / 'pose.bin').write_bytes(m.POSE_LAYOUT.encode(0, [0.0, 0.0, 0.25], [0, 0, 0, 1]))
+    (out_dir / 'clock.bin').write_bytes(m.CLOCK_LAYOUT.encode(0))
     return exe
 
 
 def run_all_probes(
-    exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float]
-) -> dict:
+    exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float],
+    lockstep: bool = False,
+) -> dict:  # fmt: skip
     """Every process of the graph a probe; the probe bridge's figures and the CPU shares.
 
     ``work_us``: CPU burnt per tick by the ``bridge``, the ``trajectory`` and each
-    ``controller`` (a compiled node's computation, emulated).
+    ``controller`` (a compiled node's computation, emulated). ``lockstep``: stepped as under
+    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks).
     """
     warmup_s = 3.0  # discovery and the first samples
-    argv = {
-        'bridge': ['bridge', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}']
-        + [str(work / 'state.bin'), str(work / 'pose.bin'), f'{work_us["bridge"]:g}'],
-        'trajectory': ['trajectory', f'{rate_hz:g}']
-        + [str(work / 'reference.bin'), str(work / 'pose.bin'), f'{work_us["trajectory"]:g}'],
-    }
+    state, pose, ref = (str(work / f) for f in ('state.bin', 'pose.bin', 'reference.bin'))
+    if lockstep:
+        argv = {
+            'bridge': ['bridge-lockstep', f'{warmup_s:g}', f'{duration_s:g}', state, pose]
+            + [str(work / 'clock.bin'), f'{work_us["bridge"]:g}'],
+            'trajectory': ['trajectory-lockstep', ref, pose, f'{work_us["trajectory"]:g}'],
+        }
+    else:
+        argv = {
+            'bridge': ['bridge', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}', state, pose]
+            + [f'{work_us["bridge"]:g}'],
+            'trajectory': ['trajectory', f'{rate_hz:g}', ref, pose, f'{work_us["trajectory"]:g}'],
+        }
     for limb in range(1, m.N_LIMBS + 1):
         argv[f'limb_controller_{limb}'] = [
-            'controller', str(limb), str(work / f'command_{limb}.bin'),
-            f'{work_us["controller"]:g}',
+            'controller-lockstep' if lockstep else 'controller', str(limb),
+            str(work / f'command_{limb}.bin'), f'{work_us["controller"]:g}',
         ]  # fmt: skip
 
     @dataclass
@@ -135,6 +145,9 @@ def main() -> int:
     parser.add_argument(
         '--all', action='store_true', help='every process a probe (the messaging floor)'
     )
+    parser.add_argument(
+        '--lockstep', action='store_true', help='with --all: step in lockstep (simulated time)'
+    )
     roles = ('bridge', 'trajectory', 'controller')
     for role in roles:
         parser.add_argument(
@@ -146,7 +159,8 @@ def main() -> int:
     exe = build(work)
     if args.all:
         work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
-        print(json.dumps(run_all_probes(exe, work, args.rate, args.duration, work_us), indent=1))
+        result = run_all_probes(exe, work, args.rate, args.duration, work_us, args.lockstep)
+        print(json.dumps(result, indent=1))
         return 0
 
     @dataclass

@@ -15,6 +15,17 @@
 //       state, as the Python bridge does; after WARMUP_S it measures for WINDOW_S and prints
 //       the figures as one JSON object on stdout, then exits.
 //
+// Lockstep (as the graph under use_sim_time; stamps are tick k times 1 ms):
+//   probe controller-lockstep LIMB COMMAND.bin
+//       answers state k once it also has a reference stamped k or later; /clock is
+//       subscribed and drained, never waited on (polled, as the package's nodes do).
+//   probe trajectory-lockstep REFERENCE.bin POSE.bin
+//       on /clock k publishes the references for k + 1.
+//   probe bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin
+//       publishes /clock, /limbs/state and /platform/pose for tick k and starts tick k + 1
+//       as soon as all six commands for k are in; after WARMUP_S (discovery) it measures for
+//       WINDOW_S and prints ticks per wall second as JSON, then exits.
+//
 // A trailing WORK_US (default 0) makes a role burn that much CPU per tick (per state for a
 // controller) before it publishes: the computation of a compiled node, emulated.
 // Each role prints its CPU per tick (or per state) on stderr when it ends.
@@ -24,6 +35,7 @@
 #include <rosidl_runtime_c/message_type_support_struct.h>
 #include <sensor_msgs/msg/joint_state.h>
 #include <geometry_msgs/msg/pose_stamped.h>
+#include <rosgraph_msgs/msg/clock.h>
 #include <errno.h>
 #include <math.h>
 #include <signal.h>
@@ -52,6 +64,12 @@ static const rosidl_message_type_support_t *joint_state_ts(void) {
 static const rosidl_message_type_support_t *pose_ts(void) {
   return ROSIDL_GET_MSG_TYPE_SUPPORT(geometry_msgs, msg, PoseStamped);
 }
+
+static const rosidl_message_type_support_t *clock_ts(void) {
+  return ROSIDL_GET_MSG_TYPE_SUPPORT(rosgraph_msgs, msg, Clock);
+}
+
+#define TICK_NS 1000000LL  // lockstep stamps: tick k is k ms of simulated time
 
 static int64_t now_ns(clockid_t clock) {
   struct timespec t;
@@ -301,17 +319,153 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
   return 0;
 }
 
+static int controller_lockstep(int limb, const char *command_path) {
+  char name[48], topic[32];
+  snprintf(name, sizeof name, "probe_controller_lockstep_%d", limb);
+  start(name);
+  rcl_subscription_t state = subscribe(joint_state_ts(), "/limbs/state");
+  rcl_subscription_t ref = subscribe(joint_state_ts(), "/limbs/reference");
+  rcl_subscription_t clock = subscribe(clock_ts(), "/clock");
+  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
+  rcl_publisher_t pub = advertise(joint_state_ts(), topic);
+  rcl_serialized_message_t out = load(command_path), in = buffer();
+  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&ws, 2, 0, 0, 0, 0, 0, &ctx, alloc));
+  int64_t pending = -1, latest_ref = -1;  // the state waiting for its reference; newest ref
+  long states = 0;
+  while (!stop) {
+    CHECK(rcl_wait_set_clear(&ws));
+    CHECK(rcl_wait_set_add_subscription(&ws, &state, NULL));
+    if (pending >= 0) CHECK(rcl_wait_set_add_subscription(&ws, &ref, NULL));
+    rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(100));
+    if (w == RCL_RET_TIMEOUT) continue;
+    if (w != RCL_RET_OK) break;
+    rmw_message_info_t info;
+    while (rcl_take_serialized_message(&clock, &in, &info, NULL) == RCL_RET_OK) {}
+    while (rcl_take_serialized_message(&ref, &in, &info, NULL) == RCL_RET_OK) {
+      int64_t stamp = get_stamp(&in);
+      if (stamp > latest_ref) latest_ref = stamp;
+    }
+    while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK)
+      pending = get_stamp(&in);
+    if (pending >= 0 && latest_ref >= pending) {
+      work();
+      put_stamp(&out, pending);
+      CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
+      pending = -1;
+      states++;
+    }
+  }
+  snprintf(name, sizeof name, "probe controller-lockstep %d", limb);
+  report_cpu(name, states, "state");
+  return 0;
+}
+
+static int trajectory_lockstep(const char *reference_path, const char *pose_path) {
+  start("probe_trajectory_lockstep");
+  rcl_subscription_t clock = subscribe(clock_ts(), "/clock");
+  rcl_publisher_t ref_pub = advertise(joint_state_ts(), "/limbs/reference");
+  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose_reference");
+  rcl_serialized_message_t ref = load(reference_path), pose = load(pose_path), in = buffer();
+  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
+  long ticks = 0;
+  while (!stop) {
+    CHECK(rcl_wait_set_clear(&ws));
+    CHECK(rcl_wait_set_add_subscription(&ws, &clock, NULL));
+    rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(100));
+    if (w == RCL_RET_TIMEOUT) continue;
+    if (w != RCL_RET_OK) break;
+    rmw_message_info_t info;
+    while (rcl_take_serialized_message(&clock, &in, &info, NULL) == RCL_RET_OK) {
+      work();
+      int64_t next = get_stamp(&in) + TICK_NS;
+      put_stamp(&pose, next);
+      put_stamp(&ref, next);
+      CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
+      CHECK(rcl_publish_serialized_message(&ref_pub, &ref, NULL));
+      ticks++;
+    }
+  }
+  report_cpu("probe trajectory-lockstep", ticks, "tick");
+  return 0;
+}
+
+static int bridge_lockstep(double warmup_s, double window_s, const char *state_path,
+                           const char *pose_path, const char *clock_path) {
+  start("probe_bridge_lockstep");
+  rcl_subscription_t cmd[N_LIMBS];
+  for (int i = 0; i < N_LIMBS; i++) {
+    char topic[32];
+    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
+    cmd[i] = subscribe(joint_state_ts(), topic);
+  }
+  rcl_publisher_t clock_pub = advertise(clock_ts(), "/clock");
+  rcl_publisher_t state_pub = advertise(joint_state_ts(), "/limbs/state");
+  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose");
+  rcl_serialized_message_t state = load(state_path), pose = load(pose_path);
+  rcl_serialized_message_t clock = load(clock_path), in = buffer();
+  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&ws, N_LIMBS, 0, 0, 0, 0, 0, &ctx, alloc));
+  struct timespec pause = {(time_t)warmup_s, (long)((warmup_s - (long)warmup_s) * 1e9)};
+  nanosleep(&pause, NULL);  // discovery
+  int64_t t0 = now_ns(CLOCK_MONOTONIC), end = t0 + (int64_t)(window_s * 1e9), now = t0;
+  double cpu0 = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9;
+  long tick = 0, stalls = 0;
+  while (!stop && now < end) {
+    work();
+    int64_t stamp = tick * TICK_NS;
+    put_stamp(&clock, stamp);
+    put_stamp(&state, stamp);
+    put_stamp(&pose, stamp);
+    CHECK(rcl_publish_serialized_message(&clock_pub, &clock, NULL));
+    CHECK(rcl_publish_serialized_message(&state_pub, &state, NULL));
+    CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
+    int answered = 0, have[N_LIMBS] = {0};
+    while (answered < N_LIMBS && !stop) {
+      CHECK(rcl_wait_set_clear(&ws));
+      for (int i = 0; i < N_LIMBS; i++)
+        if (!have[i]) CHECK(rcl_wait_set_add_subscription(&ws, &cmd[i], NULL));
+      rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(1000));
+      if (w == RCL_RET_TIMEOUT) { stalls++; break; }  // a lost start: tick again
+      if (w != RCL_RET_OK) return 1;
+      rmw_message_info_t info;
+      for (int i = 0; i < N_LIMBS; i++)
+        while (rcl_take_serialized_message(&cmd[i], &in, &info, NULL) == RCL_RET_OK)
+          if (get_stamp(&in) == stamp && !have[i]) { have[i] = 1; answered++; }
+    }
+    if (answered == N_LIMBS) tick++;
+    now = now_ns(CLOCK_MONOTONIC);
+  }
+  double wall = (now - t0) * 1e-9, cpu = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9 - cpu0;
+  printf("{\"lockstep\": true, \"window_s\": %.2f, \"ticks\": %ld, "
+         "\"simulated_s_per_wall_s_at_1khz\": %.3f, \"tick_us_mean\": %.1f, \"stalls\": %ld, "
+         "\"bridge_cpu_share\": %.3f}\n",
+         wall, tick, tick * 1e-3 / wall, tick ? wall * 1e6 / tick : 0.0, stalls, cpu / wall);
+  fflush(stdout);
+  report_cpu("probe bridge-lockstep", tick, "tick");
+  return 0;
+}
+
 int main(int argc, char **argv) {
   const char *usage =
     "usage: probe controller LIMB COMMAND.bin [WORK_US] |\n"
     "       trajectory RATE_HZ REFERENCE.bin POSE.bin [WORK_US] |\n"
-    "       bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin [WORK_US]\n";
+    "       bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin [WORK_US] |\n"
+    "       controller-lockstep LIMB COMMAND.bin [WORK_US] |\n"
+    "       trajectory-lockstep REFERENCE.bin POSE.bin [WORK_US] |\n"
+    "       bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin [WORK_US]\n";
   const char *role = argc > 1 ? argv[1] : "";
-  int n = !strcmp(role, "controller") ? 4 : !strcmp(role, "trajectory") ? 5 : 7;
+  int n = !strcmp(role, "controller") || !strcmp(role, "controller-lockstep") ? 4
+        : !strcmp(role, "trajectory") ? 5 : !strcmp(role, "trajectory-lockstep") ? 4 : 7;
   if (argc == n + 1) work_us = atof(argv[n]);
   else if (argc != n) { fputs(usage, stderr); return 2; }
   if (!strcmp(role, "controller")) return controller(atoi(argv[2]), argv[3]);
   if (!strcmp(role, "trajectory")) return trajectory(atof(argv[2]), argv[3], argv[4]);
+  if (!strcmp(role, "controller-lockstep")) return controller_lockstep(atoi(argv[2]), argv[3]);
+  if (!strcmp(role, "trajectory-lockstep")) return trajectory_lockstep(argv[2], argv[3]);
+  if (!strcmp(role, "bridge-lockstep"))
+    return bridge_lockstep(atof(argv[2]), atof(argv[3]), argv[4], argv[5], argv[6]);
   if (!strcmp(role, "bridge"))
     return bridge(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], argv[6]);
   fputs(usage, stderr);
