@@ -1,0 +1,53 @@
+"""scripts/bench_rate_c_probes.py --all: the eight-process graph as C messaging probes.
+
+The probes are a measurement tool (the README's floor tables), not part of the package; this
+checks that they still build against the wheels' rcl and close the loop over DDS in both
+timings. No assertion on speed: only that every command came back to the probe bridge.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / 'scripts' / 'bench_rate_c_probes.py'
+
+pytestmark = pytest.mark.skipif(shutil.which('cc') is None, reason='no C compiler (cc)')
+
+
+def _run(ros_domain, *args: str) -> dict:
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), '--all', '--duration', '1', *args],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+def test_real_time_probes_answer_every_tick_they_can(ros_domain):
+    result = _run(ros_domain, '--rate', '200', '--controller-work-us', '5')
+    assert 0 < result['ticks'] <= result['expected_ticks'] + 1
+    assert 0.0 < result['on_time_ratio'] <= 1.0  # the six probe controllers answered
+    assert result['command_latency_p50_us'] > 0.0
+    assert set(result['cpu_share']) == {
+        'bridge',
+        'trajectory',
+        *(f'limb_controller_{i}' for i in range(1, 7)),
+    }
+    assert result['work_us'] == {'bridge': 0.0, 'trajectory': 0.0, 'controller': 5.0}
+
+
+def test_lockstep_probes_step_the_graph(ros_domain):
+    result = _run(ros_domain, '--lockstep')
+    assert result['lockstep'] is True
+    # A lockstep tick needs all six commands, each needing its reference from the
+    # trajectory's answer to /clock: any tick at all proves the chain is closed.
+    assert result['ticks'] > 0
+    assert result['simulated_s_per_wall_s_at_1khz'] > 0.0
