@@ -80,17 +80,22 @@ def build(out_dir: Path) -> Path:
 
 def run_all_probes(
     exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float],
-    lockstep: bool = False,
+    lockstep: bool = False, composed: bool = False,
 ) -> dict:  # fmt: skip
     """Every process of the graph a probe; the probe bridge's figures and the CPU shares.
 
     ``work_us``: CPU burnt per tick by the ``bridge``, the ``trajectory`` and each
     ``controller`` (a compiled node's computation, emulated). ``lockstep``: stepped as under
-    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks).
+    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks). ``composed``: one process.
     """
     warmup_s = 3.0  # discovery and the first samples
     state, pose, ref = (str(work / f) for f in ('state.bin', 'pose.bin', 'reference.bin'))
-    if lockstep:
+    if composed:
+        argv = {
+            'bridge': ['composed', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}', str(work)]
+            + [f'{work_us[role]:g}' for role in ('bridge', 'trajectory', 'controller')]
+        }
+    elif lockstep:
         argv = {
             'bridge': ['bridge-lockstep', f'{warmup_s:g}', f'{duration_s:g}', state, pose]
             + [str(work / 'clock.bin'), f'{work_us["bridge"]:g}'],
@@ -102,7 +107,7 @@ def run_all_probes(
             + [f'{work_us["bridge"]:g}'],
             'trajectory': ['trajectory', f'{rate_hz:g}', ref, pose, f'{work_us["trajectory"]:g}'],
         }
-    for limb in range(1, m.N_LIMBS + 1):
+    for limb in range(1, m.N_LIMBS + 1 if not composed else 1):
         argv[f'limb_controller_{limb}'] = [
             'controller-lockstep' if lockstep else 'controller', str(limb),
             str(work / f'command_{limb}.bin'), f'{work_us["controller"]:g}',
@@ -132,7 +137,8 @@ def run_all_probes(
     result['cpu_share'] = {
         name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1 if name != 'bridge'
     }
-    result['cpu_share']['bridge'] = result.pop('bridge_cpu_share')
+    result['cpu_share']['graph' if composed else 'bridge'] = result.pop('bridge_cpu_share')
+    result['composed'] = composed
     result['work_us'] = work_us
     result['cores'] = os.cpu_count()
     return result
@@ -145,8 +151,12 @@ def main() -> int:
     parser.add_argument(
         '--all', action='store_true', help='every process a probe (the messaging floor)'
     )
-    parser.add_argument(
+    timing = parser.add_mutually_exclusive_group()
+    timing.add_argument(
         '--lockstep', action='store_true', help='with --all: step in lockstep (simulated time)'
+    )
+    timing.add_argument(
+        '--composed', action='store_true', help='with --all: the eight nodes in one process'
     )
     roles = ('bridge', 'trajectory', 'controller')
     for role in roles:
@@ -159,7 +169,9 @@ def main() -> int:
     exe = build(work)
     if args.all:
         work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
-        result = run_all_probes(exe, work, args.rate, args.duration, work_us, args.lockstep)
+        result = run_all_probes(
+            exe, work, args.rate, args.duration, work_us, args.lockstep, args.composed
+        )
         print(json.dumps(result, indent=1))
         return 0
 

@@ -26,6 +26,12 @@
 //       as soon as all six commands for k are in; after WARMUP_S (discovery) it measures for
 //       WINDOW_S and prints ticks per wall second as JSON, then exits.
 //
+// Composed (the whole graph in one process, as smc_stewart.nodes.composed, one thread):
+//   probe composed RATE_HZ WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US]
+//       the bridge, the trajectory and six controller nodes in one context; between the
+//       bridge's ticks the trajectory publishes and the controllers answer what arrived (DIR
+//       holds the templates); the bridge's figures as in `bridge`.
+//
 // A trailing WORK_US (default 0) makes a role burn that much CPU per tick (per state for a
 // controller) before it publishes: the computation of a compiled node, emulated.
 // Each role prints its CPU per tick (or per state) on stderr when it ends.
@@ -54,7 +60,7 @@ static void on_signal(int s) { (void)s; stop = 1; }
   fprintf(stderr, "%s failed: %s\n", #x, rcl_get_error_string().str); exit(1); } } while (0)
 
 static rcl_context_t ctx;
-static rcl_node_t node;
+static rcl_node_t nodes[8], *node = NULL;  // node: the newest, which start() made
 static rcl_allocator_t alloc;
 static rmw_qos_profile_t qos;
 
@@ -77,15 +83,22 @@ static int64_t now_ns(clockid_t clock) {
   return (int64_t)t.tv_sec * 1000000000LL + t.tv_nsec;
 }
 
+// A node in this process's context (made at the first call); the entities made next are its.
 static void start(const char *name) {
-  alloc = rcl_get_default_allocator();
-  rcl_init_options_t io = rcl_get_zero_initialized_init_options();
-  CHECK(rcl_init_options_init(&io, alloc));
-  ctx = rcl_get_zero_initialized_context();
-  CHECK(rcl_init(0, NULL, &io, &ctx));
-  node = rcl_get_zero_initialized_node();
+  static int initialised = 0;
+  if (!initialised) {
+    alloc = rcl_get_default_allocator();
+    rcl_init_options_t io = rcl_get_zero_initialized_init_options();
+    CHECK(rcl_init_options_init(&io, alloc));
+    ctx = rcl_get_zero_initialized_context();
+    CHECK(rcl_init(0, NULL, &io, &ctx));
+    initialised = 1;
+  }
+  static int n_nodes = 0;
+  node = &nodes[n_nodes++];
+  *node = rcl_get_zero_initialized_node();
   rcl_node_options_t no = rcl_node_get_default_options();
-  CHECK(rcl_node_init(&node, name, "", &ctx, &no));
+  CHECK(rcl_node_init(node, name, "", &ctx, &no));
   qos = rmw_qos_profile_default;  // reliable, keep last, volatile
   qos.depth = 10;
   signal(SIGINT, on_signal);
@@ -96,7 +109,7 @@ static rcl_subscription_t subscribe(const rosidl_message_type_support_t *ts, con
   rcl_subscription_t sub = rcl_get_zero_initialized_subscription();
   rcl_subscription_options_t so = rcl_subscription_get_default_options();
   so.qos = qos;
-  CHECK(rcl_subscription_init(&sub, &node, ts, topic, &so));
+  CHECK(rcl_subscription_init(&sub, node, ts, topic, &so));
   return sub;
 }
 
@@ -104,7 +117,7 @@ static rcl_publisher_t advertise(const rosidl_message_type_support_t *ts, const 
   rcl_publisher_t pub = rcl_get_zero_initialized_publisher();
   rcl_publisher_options_t po = rcl_publisher_get_default_options();
   po.qos = qos;
-  CHECK(rcl_publisher_init(&pub, &node, ts, topic, &po));
+  CHECK(rcl_publisher_init(&pub, node, ts, topic, &po));
   return pub;
 }
 
@@ -160,11 +173,12 @@ static long sleep_until(int64_t *next_ns, int64_t period_ns) {
   return skipped;
 }
 
-// Burn ``us`` microseconds of this thread's CPU (a stand-in for a node's computation).
-static double work_us = 0.0;
-static void work(void) {
-  if (work_us <= 0.0) return;
-  int64_t until = now_ns(CLOCK_THREAD_CPUTIME_ID) + (int64_t)(work_us * 1e3);
+// CPU each role burns per tick (a stand-in for a node's computation), and the burning.
+enum { BRIDGE, TRAJECTORY, CONTROLLER };
+static double work_us[3] = {0.0, 0.0, 0.0};
+static void work(int role) {
+  if (work_us[role] <= 0.0) return;
+  int64_t until = now_ns(CLOCK_THREAD_CPUTIME_ID) + (int64_t)(work_us[role] * 1e3);
   while (now_ns(CLOCK_THREAD_CPUTIME_ID) < until) {}
 }
 
@@ -189,7 +203,7 @@ static int controller(int limb, const char *command_path) {
     rmw_message_info_t info;
     while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK) {
       while (rcl_take_serialized_message(&ref, &junk, &info, NULL) == RCL_RET_OK) {}
-      work();
+      work(CONTROLLER);
       put_stamp(&out, get_stamp(&in));
       CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
       states++;
@@ -209,7 +223,7 @@ static int trajectory(double rate_hz, const char *reference_path, const char *po
   long ticks = 0;
   while (!stop) {
     sleep_until(&next, period);
-    work();
+    work(TRAJECTORY);
     int64_t stamp = now_ns(CLOCK_REALTIME);
     put_stamp(&pose, stamp);
     put_stamp(&ref, stamp);
@@ -233,8 +247,10 @@ static double percentile(double *v, long n, double q) {
   return i + 1 < n ? v[i] + (pos - i) * (v[i + 1] - v[i]) : v[i];
 }
 
+// ``serve`` (composed): runs the process's other nodes until the next tick's deadline, in
+// place of the bridge's sleep; NULL: the bridge sleeps.
 static int bridge(double rate_hz, double warmup_s, double window_s, const char *state_path,
-                  const char *pose_path) {
+                  const char *pose_path, void (*serve)(int64_t deadline_ns)) {
   start("probe_bridge");
   rcl_subscription_t cmd[N_LIMBS];
   for (int i = 0; i < N_LIMBS; i++) {
@@ -258,6 +274,7 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
   double cpu_begin = 0.0;
   int measuring = 0;
   while (!stop) {
+    if (serve) serve(next);
     long skipped = sleep_until(&next, period);
     int64_t wake = now_ns(CLOCK_MONOTONIC);
     if (!measuring && wake >= begin) {
@@ -292,7 +309,7 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
       }
     }
     last_wake = wake;
-    work();
+    work(BRIDGE);
     tick++;
     int64_t stamp = now_ns(CLOCK_REALTIME);
     stamp_of[tick % RING] = stamp;
@@ -349,7 +366,7 @@ static int controller_lockstep(int limb, const char *command_path) {
     while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK)
       pending = get_stamp(&in);
     if (pending >= 0 && latest_ref >= pending) {
-      work();
+      work(CONTROLLER);
       put_stamp(&out, pending);
       CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
       pending = -1;
@@ -378,7 +395,7 @@ static int trajectory_lockstep(const char *reference_path, const char *pose_path
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
     while (rcl_take_serialized_message(&clock, &in, &info, NULL) == RCL_RET_OK) {
-      work();
+      work(TRAJECTORY);
       int64_t next = get_stamp(&in) + TICK_NS;
       put_stamp(&pose, next);
       put_stamp(&ref, next);
@@ -413,7 +430,7 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
   double cpu0 = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9;
   long tick = 0, stalls = 0;
   while (!stop && now < end) {
-    work();
+    work(BRIDGE);
     int64_t stamp = tick * TICK_NS;
     put_stamp(&clock, stamp);
     put_stamp(&state, stamp);
@@ -447,6 +464,72 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
   return 0;
 }
 
+// ---- composed: the trajectory and six controllers served between the bridge's ticks ----------
+
+static rcl_subscription_t c_state[N_LIMBS], c_ref[N_LIMBS];
+static rcl_publisher_t c_pub[N_LIMBS], t_ref_pub, t_pose_pub;
+static rcl_serialized_message_t c_out[N_LIMBS], c_in, t_ref, t_pose;
+static rcl_wait_set_t c_ws;
+static long c_states = 0;
+
+static void serve_composed(int64_t deadline_ns) {
+  work(TRAJECTORY);  // the trajectory's timer, due with the bridge's
+  int64_t stamp = now_ns(CLOCK_REALTIME);
+  put_stamp(&t_pose, stamp);
+  put_stamp(&t_ref, stamp);
+  CHECK(rcl_publish_serialized_message(&t_pose_pub, &t_pose, NULL));
+  CHECK(rcl_publish_serialized_message(&t_ref_pub, &t_ref, NULL));
+  for (;;) {  // the controllers, as a single-threaded executor, until the deadline
+    int64_t left = deadline_ns - now_ns(CLOCK_MONOTONIC);
+    if (left <= 0 || stop) return;
+    CHECK(rcl_wait_set_clear(&c_ws));
+    for (int i = 0; i < N_LIMBS; i++) CHECK(rcl_wait_set_add_subscription(&c_ws, &c_state[i], NULL));
+    rcl_ret_t w = rcl_wait(&c_ws, left);
+    if (w != RCL_RET_OK) return;  // timeout: the deadline
+    rmw_message_info_t info;
+    for (int i = 0; i < N_LIMBS; i++) {
+      while (rcl_take_serialized_message(&c_state[i], &c_in, &info, NULL) == RCL_RET_OK) {
+        int64_t state_stamp = get_stamp(&c_in);
+        while (rcl_take_serialized_message(&c_ref[i], &c_in, &info, NULL) == RCL_RET_OK) {}
+        work(CONTROLLER);
+        put_stamp(&c_out[i], state_stamp);
+        CHECK(rcl_publish_serialized_message(&c_pub[i], &c_out[i], NULL));
+        c_states++;
+      }
+    }
+  }
+}
+
+static int composed(double rate_hz, double warmup_s, double window_s, const char *dir) {
+  char path[512], name[48], topic[32];
+  start("probe_trajectory");
+  t_ref_pub = advertise(joint_state_ts(), "/limbs/reference");
+  t_pose_pub = advertise(pose_ts(), "/platform/pose_reference");
+  snprintf(path, sizeof path, "%s/reference.bin", dir);
+  t_ref = load(path);
+  snprintf(path, sizeof path, "%s/pose.bin", dir);
+  t_pose = load(path);
+  for (int i = 0; i < N_LIMBS; i++) {
+    snprintf(name, sizeof name, "probe_controller_%d", i + 1);
+    start(name);
+    c_state[i] = subscribe(joint_state_ts(), "/limbs/state");
+    c_ref[i] = subscribe(joint_state_ts(), "/limbs/reference");
+    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
+    c_pub[i] = advertise(joint_state_ts(), topic);
+    snprintf(path, sizeof path, "%s/command_%d.bin", dir, i + 1);
+    c_out[i] = load(path);
+  }
+  c_in = buffer();
+  c_ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&c_ws, N_LIMBS, 0, 0, 0, 0, 0, &ctx, alloc));
+  char state_path[512], pose_path[512];
+  snprintf(state_path, sizeof state_path, "%s/state.bin", dir);
+  snprintf(pose_path, sizeof pose_path, "%s/pose.bin", dir);
+  int rc = bridge(rate_hz, warmup_s, window_s, state_path, pose_path, serve_composed);
+  report_cpu("probe composed (controller states)", c_states, "state");
+  return rc;
+}
+
 int main(int argc, char **argv) {
   const char *usage =
     "usage: probe controller LIMB COMMAND.bin [WORK_US] |\n"
@@ -454,11 +537,19 @@ int main(int argc, char **argv) {
     "       bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin [WORK_US] |\n"
     "       controller-lockstep LIMB COMMAND.bin [WORK_US] |\n"
     "       trajectory-lockstep REFERENCE.bin POSE.bin [WORK_US] |\n"
-    "       bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin [WORK_US]\n";
+    "       bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin [WORK_US] |\n"
+    "       composed RATE_HZ WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US]\n";
   const char *role = argc > 1 ? argv[1] : "";
+  if (!strcmp(role, "composed")) {
+    if (argc != 6 && argc != 9) { fputs(usage, stderr); return 2; }
+    for (int i = 0; argc == 9 && i < 3; i++) work_us[i] = atof(argv[6 + i]);
+    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5]);
+  }
   int n = !strcmp(role, "controller") || !strcmp(role, "controller-lockstep") ? 4
         : !strcmp(role, "trajectory") ? 5 : !strcmp(role, "trajectory-lockstep") ? 4 : 7;
-  if (argc == n + 1) work_us = atof(argv[n]);
+  int slot = !strncmp(role, "controller", 10) ? CONTROLLER
+           : !strncmp(role, "trajectory", 10) ? TRAJECTORY : BRIDGE;
+  if (argc == n + 1) work_us[slot] = atof(argv[n]);
   else if (argc != n) { fputs(usage, stderr); return 2; }
   if (!strcmp(role, "controller")) return controller(atoi(argv[2]), argv[3]);
   if (!strcmp(role, "trajectory")) return trajectory(atof(argv[2]), argv[3], argv[4]);
@@ -467,7 +558,7 @@ int main(int argc, char **argv) {
   if (!strcmp(role, "bridge-lockstep"))
     return bridge_lockstep(atof(argv[2]), atof(argv[3]), argv[4], argv[5], argv[6]);
   if (!strcmp(role, "bridge"))
-    return bridge(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], argv[6]);
+    return bridge(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], argv[6], NULL);
   fputs(usage, stderr);
   return 2;
 }
