@@ -31,16 +31,17 @@ def _run(ros_domain, *args: str) -> dict:
     return json.loads(done.stdout)
 
 
-def test_real_time_probes_answer_every_tick_they_can(ros_domain):
-    result = _run(ros_domain, '--rate', '200', '--controller-work-us', '5')
+@pytest.mark.parametrize('composed', [False, True], ids=['separate', 'composed'])
+def test_real_time_probes_answer_every_tick_they_can(ros_domain, composed):
+    result = _run(
+        ros_domain, '--rate', '200', '--controller-work-us', '5', *(['--composed'] * composed)
+    )
+    assert result['composed'] is composed
     assert 0 < result['ticks'] <= result['expected_ticks'] + 1
     assert 0.0 < result['on_time_ratio'] <= 1.0  # the six probe controllers answered
     assert result['command_latency_p50_us'] > 0.0
-    assert set(result['cpu_share']) == {
-        'bridge',
-        'trajectory',
-        *(f'limb_controller_{i}' for i in range(1, 7)),
-    }
+    processes = {'bridge', 'trajectory', *(f'limb_controller_{i}' for i in range(1, 7))}
+    assert set(result['cpu_share']) == ({'graph'} if composed else processes)
     assert result['work_us'] == {'bridge': 0.0, 'trajectory': 0.0, 'controller': 5.0}
 
 
