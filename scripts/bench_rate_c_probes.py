@@ -1,24 +1,39 @@
 """``bench rate`` with nodes replaced by a C program that does only their messaging: how much
-compiled shells would buy on this machine, and the floor of the graph's messaging itself.
+compiled shells would buy on this machine, and the floors of the design itself.
 
-Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S] [--all]``.
+Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S]
+[--all [--lockstep | --composed [--core [--vectorised] [--params FILE]]]]
+[--bridge-work-us US] [--trajectory-work-us US] [--controller-work-us US]``.
 
 Default: the six limb controllers are probes, the bridge and the trajectory the real Python
 nodes, and the JSON is ``smc-stewart bench rate``'s. ``--all``: every process of the graph is
 a probe (bridge, trajectory, six controllers: the same topics, message sizes, QoS and
-process count, no computation); the probe bridge counts on-time ticks, period jitter and
-command latency as the Python bridge does and the JSON is its figures plus every process's
-CPU share: what the separate-process design costs on this machine before any of our code
-runs.
+process count, no computation unless ``--*-work-us`` burns some CPU per tick); the probe
+bridge counts on-time ticks, period jitter and command latency as the Python bridge does and
+the JSON is its figures plus every process's CPU share: what the separate-process design
+costs on this machine before any of our code runs.
+
+``--all --lockstep``: the same eight probes stepping in lockstep as the graph does under
+``use_sim_time`` (the bridge starts tick k + 1 once all six commands for k are in; ``/clock``
+reaches the trajectory, which answers with the next references, and the controllers, which
+never wait on it); the JSON gives simulated seconds per wall second at 1 kHz.
+
+``--all --composed``: the eight nodes in one probe process and one thread (as
+``smc_stewart.nodes.composed``), the trajectory and the controllers served between the
+bridge's ticks. ``--core``: the package's real per-tick computation
+(``scripts/rcl_probe/core_work.py`` in an embedded interpreter: the simulated limbs and the
+forward kinematics in the bridge's place, the planner in the trajectory's, each limb's law
+in its controller's; ``--vectorised``: the six laws as one controller stepped by the first)
+instead of burnt CPU: compiled shells around the numpy core, measured. ``--params``: files
+for that computation (the 2 kHz loop needs ``config/presets/rate_2000hz.yaml``'s gains).
 
 ``scripts/rcl_probe/probe.c`` is built with the system C compiler against the rcl headers and
 libraries the ROS 2 wheels install into the venv (``include/``, ``lib/``; rclcpp is not on
-PyPI, rcl is). Per limb it subscribes ``/limbs/state`` and ``/limbs/reference`` with the
-graph's QoS and answers every state on ``/limb_<i>/command`` with a fixed JointState
-(0 A, 38.2 V) carrying the state's stamp, as the Python controller does with its law's
-outputs; it prints its CPU per state on exit. The bridge and the trajectory are the real
-Python nodes; the JSON is ``smc-stewart bench rate``'s. The wheels' ``rmw_dds_common``
-library links the Python C API, so the probe links ``libpython`` (never initialised).
+PyPI, rcl is); every message is a template encoded by the package's own layouts, with the
+stamp overwritten (a controller answers a state with a fixed command, 0 A and 38.2 V,
+carrying the state's stamp). The wheels' ``rmw_dds_common`` library links the Python C API,
+so the probe links ``libpython`` in any case; only ``composed-core`` initialises it (and only
+a build that found ``Python.h`` has that role).
 """
 
 from __future__ import annotations
@@ -48,6 +63,9 @@ def build(out_dir: Path) -> Path:
     site = Path(sysconfig.get_paths()['purelib'])
     include = [f'-I{d}' for d in sorted((prefix / 'include').iterdir()) if d.is_dir()]
     vendored = sorted(site.glob('ros_*.libs'))  # the wheels' private copies of tinyxml2, ...
+    python_h = Path(sysconfig.get_paths()['include']) / 'Python.h'  # composed-core only
+    if python_h.exists():
+        include += [f'-I{python_h.parent}', '-DWITH_PYTHON']
     py_lib = sysconfig.get_config_var('LIBDIR')
     py_name = sysconfig.get_config_var('LDLIBRARY').removeprefix('lib').split('.so')[0]
     exe = out_dir / 'probe'
@@ -59,7 +77,9 @@ def build(out_dir: Path) -> Path:
         '-lsensor_msgs__rosidl_typesupport_c', '-lgeometry_msgs__rosidl_typesupport_c',
         '-lrosgraph_msgs__rosidl_typesupport_c', '-lrosidl_runtime_c', '-lm',
     ]  # fmt: skip
-    subprocess.run(cmd, check=True, stderr=subprocess.DEVNULL)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f'building {SOURCE.name} failed:\n{done.stderr[-3000:]}')
     os.environ['LD_LIBRARY_PATH'] = os.pathsep.join(
         [str(prefix / 'lib'), *map(str, vendored), os.environ.get('LD_LIBRARY_PATH', '')]
     )
@@ -80,17 +100,26 @@ def build(out_dir: Path) -> Path:
 
 def run_all_probes(
     exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float],
-    lockstep: bool = False, composed: bool = False,
+    lockstep: bool = False, composed: bool = False, core: bool = False,
 ) -> dict:  # fmt: skip
     """Every process of the graph a probe; the probe bridge's figures and the CPU shares.
 
     ``work_us``: CPU burnt per tick by the ``bridge``, the ``trajectory`` and each
     ``controller`` (a compiled node's computation, emulated). ``lockstep``: stepped as under
-    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks). ``composed``: one process.
+    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks). ``composed``: one process;
+    with ``core`` the package's computation (core_work.py) instead of ``work_us``.
     """
     warmup_s = 3.0  # discovery and the first samples
     state, pose, ref = (str(work / f) for f in ('state.bin', 'pose.bin', 'reference.bin'))
-    if composed:
+    if composed and core:
+        os.environ['PYTHONPATH'] = os.pathsep.join(
+            [str(HERE / 'rcl_probe'), *sys.path[1:], os.environ.get('PYTHONPATH', '')]
+        )  # the embedded interpreter finds core_work.py and the venv's packages
+        argv = {
+            'bridge': ['composed-core', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}']
+            + [str(work)]
+        }
+    elif composed:
         argv = {
             'bridge': ['composed', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}', str(work)]
             + [f'{work_us[role]:g}' for role in ('bridge', 'trajectory', 'controller')]
@@ -133,13 +162,18 @@ def run_all_probes(
     finally:
         graph.stop()
     log = (work / 'logs' / 'bridge.log').read_text().splitlines()
-    result = json.loads(next(line for line in log if line.startswith('{')))
+    figures = [line for line in log if line.startswith('{')]
+    if not figures:
+        tail = '\n'.join(log[-15:])
+        raise RuntimeError(f'the probe bridge reported no figures; its log ends:\n{tail}')
+    result = json.loads(figures[0])
     result['cpu_share'] = {
         name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1 if name != 'bridge'
     }
     result['cpu_share']['graph' if composed else 'bridge'] = result.pop('bridge_cpu_share')
     result['composed'] = composed
-    result['work_us'] = work_us
+    result['computation'] = 'core_work.py' if core else 'burnt'
+    result['work_us'] = None if core else work_us
     result['cores'] = os.cpu_count()
     return result
 
@@ -158,6 +192,18 @@ def main() -> int:
     timing.add_argument(
         '--composed', action='store_true', help='with --all: the eight nodes in one process'
     )
+    parser.add_argument(
+        '--core', action='store_true',
+        help="with --all --composed: the package's real computation instead of burnt CPU",
+    )  # fmt: skip
+    parser.add_argument(
+        '--params', action='append', default=[], metavar='FILE',
+        help='with --core: parameter files for the computation (e.g. the 2 kHz preset)',
+    )  # fmt: skip
+    parser.add_argument(
+        '--vectorised', action='store_true',
+        help='with --core: the six laws stepped as one vectorised controller',
+    )  # fmt: skip
     roles = ('bridge', 'trajectory', 'controller')
     for role in roles:
         parser.add_argument(
@@ -165,13 +211,21 @@ def main() -> int:
             help=f'with --all: CPU the {role} probe burns per tick (emulated computation)',
         )  # fmt: skip
     args = parser.parse_args()
+    if args.core and not (args.all and args.composed):
+        parser.error('--core needs --all --composed')
+    if (args.params or args.vectorised) and not args.core:
+        parser.error('--params and --vectorised need --core')
+    os.environ['SMC_PROBE_PARAMS'] = os.pathsep.join(str(Path(f).resolve()) for f in args.params)
+    os.environ['SMC_PROBE_VECTORISED'] = '1' if args.vectorised else '0'
     work = Path(tempfile.mkdtemp(prefix='smc_stewart_c_probes_'))
     exe = build(work)
     if args.all:
         work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
         result = run_all_probes(
-            exe, work, args.rate, args.duration, work_us, args.lockstep, args.composed
+            exe, work, args.rate, args.duration, work_us, args.lockstep, args.composed, args.core
         )
+        if args.core:
+            result.update(core_params=args.params, core_laws_vectorised=args.vectorised)
         print(json.dumps(result, indent=1))
         return 0
 

@@ -11,6 +11,7 @@ import json
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,14 @@ def test_lockstep_probes_step_the_graph(ros_domain):
     # trajectory's answer to /clock: any tick at all proves the chain is closed.
     assert result['ticks'] > 0
     assert result['simulated_s_per_wall_s_at_1khz'] > 0.0
+
+
+@pytest.mark.skipif(
+    not (Path(sysconfig.get_paths()['include']) / 'Python.h').exists(), reason='no Python.h'
+)
+def test_composed_probe_runs_the_package_core(ros_domain):
+    # At the rate the default gains are designed for (the laws run on real data here).
+    result = _run(ros_domain, '--rate', '1000', '--composed', '--core', '--vectorised')
+    assert result['computation'] == 'core_work.py' and result['core_laws_vectorised'] is True
+    assert 0 < result['ticks'] <= result['expected_ticks'] + 1
+    assert 0.0 < result['on_time_ratio'] <= 1.0

@@ -31,10 +31,18 @@
 //       the bridge, the trajectory and six controller nodes in one context; between the
 //       bridge's ticks the trajectory publishes and the controllers answer what arrived (DIR
 //       holds the templates); the bridge's figures as in `bridge`.
+//   probe composed-core RATE_HZ WARMUP_S WINDOW_S DIR
+//       the same with the package's real computation in place of burnt CPU: core_work.py
+//       (embedded Python) steps the simulated limbs and the forward kinematics where the
+//       bridge computes, the planner where the trajectory does, each limb's law where its
+//       controller does.
 //
 // A trailing WORK_US (default 0) makes a role burn that much CPU per tick (per state for a
 // controller) before it publishes: the computation of a compiled node, emulated.
 // Each role prints its CPU per tick (or per state) on stderr when it ends.
+#ifdef WITH_PYTHON
+#include <Python.h>  // composed-core: the package's numpy core, embedded
+#endif
 #include <rcl/rcl.h>
 #include <rcl/error_handling.h>
 #include <rmw/rmw.h>
@@ -176,11 +184,26 @@ static long sleep_until(int64_t *next_ns, int64_t period_ns) {
 // CPU each role burns per tick (a stand-in for a node's computation), and the burning.
 enum { BRIDGE, TRAJECTORY, CONTROLLER };
 static double work_us[3] = {0.0, 0.0, 0.0};
-static void work(int role) {
+#ifdef WITH_PYTHON
+// composed-core: core_work.py's bridge_tick(), trajectory_tick(), controller_tick(i) instead.
+static PyObject *py_tick[3] = {NULL, NULL, NULL}, *py_limb[N_LIMBS];
+#endif
+static void work_of(int role, int limb) {
+#ifdef WITH_PYTHON
+  if (py_tick[role]) {
+    PyObject *r = PyObject_CallObject(py_tick[role], role == CONTROLLER ? py_limb[limb] : NULL);
+    if (!r) { PyErr_Print(); exit(1); }
+    Py_DECREF(r);
+    return;
+  }
+#else
+  (void)limb;
+#endif
   if (work_us[role] <= 0.0) return;
   int64_t until = now_ns(CLOCK_THREAD_CPUTIME_ID) + (int64_t)(work_us[role] * 1e3);
   while (now_ns(CLOCK_THREAD_CPUTIME_ID) < until) {}
 }
+static void work(int role) { work_of(role, 0); }
 
 static int controller(int limb, const char *command_path) {
   char name[32], topic[32];
@@ -491,7 +514,7 @@ static void serve_composed(int64_t deadline_ns) {
       while (rcl_take_serialized_message(&c_state[i], &c_in, &info, NULL) == RCL_RET_OK) {
         int64_t state_stamp = get_stamp(&c_in);
         while (rcl_take_serialized_message(&c_ref[i], &c_in, &info, NULL) == RCL_RET_OK) {}
-        work(CONTROLLER);
+        work_of(CONTROLLER, i);
         put_stamp(&c_out[i], state_stamp);
         CHECK(rcl_publish_serialized_message(&c_pub[i], &c_out[i], NULL));
         c_states++;
@@ -530,6 +553,28 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
   return rc;
 }
 
+// The package's core in this process (PYTHONPATH must reach smc_stewart and core_work.py).
+#ifdef WITH_PYTHON
+static void embed_core(double rate_hz) {
+  Py_InitializeEx(0);  // no Python signal handlers: SIGINT/SIGTERM stay ours
+  PyObject *mod = PyImport_ImportModule("core_work");
+  if (!mod) { PyErr_Print(); exit(1); }
+  PyObject *r = PyObject_CallMethod(mod, "setup", "d", rate_hz);
+  if (!r) { PyErr_Print(); exit(1); }
+  Py_DECREF(r);
+  const char *names[3] = {"bridge_tick", "trajectory_tick", "controller_tick"};
+  for (int i = 0; i < 3; i++)
+    if (!(py_tick[i] = PyObject_GetAttrString(mod, names[i]))) { PyErr_Print(); exit(1); }
+  for (int i = 0; i < N_LIMBS; i++) py_limb[i] = Py_BuildValue("(i)", i);
+}
+#else
+static void embed_core(double rate_hz) {
+  (void)rate_hz;
+  fputs("composed-core: built without Python.h (no embedded interpreter)\n", stderr);
+  exit(2);
+}
+#endif
+
 int main(int argc, char **argv) {
   const char *usage =
     "usage: probe controller LIMB COMMAND.bin [WORK_US] |\n"
@@ -538,8 +583,13 @@ int main(int argc, char **argv) {
     "       controller-lockstep LIMB COMMAND.bin [WORK_US] |\n"
     "       trajectory-lockstep REFERENCE.bin POSE.bin [WORK_US] |\n"
     "       bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin [WORK_US] |\n"
-    "       composed RATE_HZ WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US]\n";
+    "       composed RATE_HZ WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US] |\n"
+    "       composed-core RATE_HZ WARMUP_S WINDOW_S DIR\n";
   const char *role = argc > 1 ? argv[1] : "";
+  if (!strcmp(role, "composed-core") && argc == 6) {
+    embed_core(atof(argv[2]));
+    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5]);
+  }
   if (!strcmp(role, "composed")) {
     if (argc != 6 && argc != 9) { fputs(usage, stderr); return 2; }
     for (int i = 0; argc == 9 && i < 3; i++) work_us[i] = atof(argv[6 + i]);
