@@ -98,20 +98,28 @@ def build(out_dir: Path) -> Path:
     return exe
 
 
-def run_all_probes(
-    exe: Path, work: Path, rate_hz: float, duration_s: float, work_us: dict[str, float],
-    lockstep: bool = False, composed: bool = False, core: bool = False,
-) -> dict:  # fmt: skip
-    """Every process of the graph a probe; the probe bridge's figures and the CPU shares.
+# How run_all_probes runs the graph: eight processes in real time or in lockstep, or one
+# process with CPU burnt (composed) or the package's computation (composed-core).
+GRAPHS = ('separate', 'lockstep', 'composed', 'composed-core')
 
-    ``work_us``: CPU burnt per tick by the ``bridge``, the ``trajectory`` and each
-    ``controller`` (a compiled node's computation, emulated). ``lockstep``: stepped as under
-    ``use_sim_time`` (``rate_hz`` unused: stamps are 1 ms ticks). ``composed``: one process;
-    with ``core`` the package's computation (core_work.py) instead of ``work_us``.
+
+def run_all_probes(
+    exe: Path, work: Path, graph: str, rate_hz: float, duration_s: float,
+    work_us: dict[str, float],
+) -> dict:  # fmt: skip
+    """Every node of the graph a probe; the probe bridge's figures and the CPU shares.
+
+    ``graph``: one of :data:`GRAPHS` (``lockstep``: stepped as under ``use_sim_time``,
+    ``rate_hz`` unused, stamps are 1 ms ticks). ``work_us``: CPU burnt per tick by the
+    ``bridge``, the ``trajectory`` and each ``controller`` (a compiled node's computation,
+    emulated; unused by ``composed-core``).
     """
+    if graph not in GRAPHS:
+        raise ValueError(f'graph must be one of {GRAPHS}, got {graph!r}')
+    composed = graph.startswith('composed')
     warmup_s = 3.0  # discovery and the first samples
     state, pose, ref = (str(work / f) for f in ('state.bin', 'pose.bin', 'reference.bin'))
-    if composed and core:
+    if graph == 'composed-core':
         os.environ['PYTHONPATH'] = os.pathsep.join(
             [str(HERE / 'rcl_probe'), *sys.path[1:], os.environ.get('PYTHONPATH', '')]
         )  # the embedded interpreter finds core_work.py and the venv's packages
@@ -119,12 +127,12 @@ def run_all_probes(
             'bridge': ['composed-core', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}']
             + [str(work)]
         }
-    elif composed:
+    elif graph == 'composed':
         argv = {
             'bridge': ['composed', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}', str(work)]
             + [f'{work_us[role]:g}' for role in ('bridge', 'trajectory', 'controller')]
         }
-    elif lockstep:
+    elif graph == 'lockstep':
         argv = {
             'bridge': ['bridge-lockstep', f'{warmup_s:g}', f'{duration_s:g}', state, pose]
             + [str(work / 'clock.bin'), f'{work_us["bridge"]:g}'],
@@ -138,7 +146,7 @@ def run_all_probes(
         }
     for limb in range(1, m.N_LIMBS + 1 if not composed else 1):
         argv[f'limb_controller_{limb}'] = [
-            'controller-lockstep' if lockstep else 'controller', str(limb),
+            'controller-lockstep' if graph == 'lockstep' else 'controller', str(limb),
             str(work / f'command_{limb}.bin'), f'{work_us["controller"]:g}',
         ]  # fmt: skip
 
@@ -147,20 +155,19 @@ def run_all_probes(
         def command(self) -> list[str]:
             return [str(exe), *self.app_args]
 
-    graph = launcher.GraphProcesses(
+    processes = launcher.GraphProcesses(
         [Probe(name, 'probe', [], args) for name, args in argv.items()], log_dir=work / 'logs'
     )
-    graph.start()
+    processes.start()
     try:
         time.sleep(warmup_s)
-        cpu0 = {name: rate._cpu_s(pid) for name, pid in graph.pids().items()}
+        cpu0 = {name: rate._cpu_s(pid) for name, pid in processes.pids().items()}
         t0 = time.monotonic()
-        bridge = graph.procs['bridge']
-        bridge.wait(duration_s + 60.0)  # it exits after its window
+        processes.procs['bridge'].wait(duration_s + 60.0)  # it exits after its window
         wall = time.monotonic() - t0
-        cpu1 = {name: rate._cpu_s(pid) for name, pid in graph.pids().items()}
+        cpu1 = {name: rate._cpu_s(pid) for name, pid in processes.pids().items()}
     finally:
-        graph.stop()
+        processes.stop()
     log = (work / 'logs' / 'bridge.log').read_text().splitlines()
     figures = [line for line in log if line.startswith('{')]
     if not figures:
@@ -171,9 +178,10 @@ def run_all_probes(
         name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1 if name != 'bridge'
     }
     result['cpu_share']['graph' if composed else 'bridge'] = result.pop('bridge_cpu_share')
+    result['graph'] = graph
     result['composed'] = composed
-    result['computation'] = 'core_work.py' if core else 'burnt'
-    result['work_us'] = None if core else work_us
+    result['computation'] = 'core_work.py' if graph == 'composed-core' else 'burnt'
+    result['work_us'] = None if graph == 'composed-core' else work_us
     result['cores'] = os.cpu_count()
     return result
 
@@ -211,8 +219,13 @@ def main() -> int:
             help=f'with --all: CPU the {role} probe burns per tick (emulated computation)',
         )  # fmt: skip
     args = parser.parse_args()
+    work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
+    if (args.lockstep or args.composed or any(work_us.values())) and not args.all:
+        parser.error('--lockstep, --composed and --*-work-us need --all')
     if args.core and not (args.all and args.composed):
         parser.error('--core needs --all --composed')
+    if args.core and any(work_us.values()):
+        parser.error('--core runs the computation itself: no --*-work-us with it')
     if (args.params or args.vectorised) and not args.core:
         parser.error('--params and --vectorised need --core')
     os.environ['SMC_PROBE_PARAMS'] = os.pathsep.join(str(Path(f).resolve()) for f in args.params)
@@ -220,10 +233,12 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix='smc_stewart_c_probes_'))
     exe = build(work)
     if args.all:
-        work_us = {role: getattr(args, f'{role}_work_us') for role in roles}
-        result = run_all_probes(
-            exe, work, args.rate, args.duration, work_us, args.lockstep, args.composed, args.core
+        graph = (
+            ('composed-core' if args.core else 'composed')
+            if args.composed
+            else ('lockstep' if args.lockstep else 'separate')
         )
+        result = run_all_probes(exe, work, graph, args.rate, args.duration, work_us)
         if args.core:
             result.update(core_params=args.params, core_laws_vectorised=args.vectorised)
         print(json.dumps(result, indent=1))

@@ -1,6 +1,7 @@
 // Messaging probes: the per-tick DDS traffic of the graph's nodes in C against rcl, without
-// their computation (built and run by scripts/bench_rate_c_probes.py; measurement only, not
-// part of the package). Every message is a pre-encoded CDR template (encoded by the package's
+// their computation, with CPU burnt in its place, or (composed-core) with the package's own
+// computation embedded (built and run by scripts/bench_rate_c_probes.py; measurement only,
+// not part of the package). Every message is a pre-encoded CDR template (encoded by the package's
 // own layouts) whose header stamp is overwritten; QoS as the graph's CONTROL_QOS (reliable,
 // keep last 10, volatile).
 //
