@@ -2,7 +2,7 @@
 compiled shells would buy on this machine, and the floors of the design itself.
 
 Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S]
-[--all [--lockstep | --composed [--core [--vectorised] [--params FILE]]]]
+[--all [--lockstep] [--composed [--core [--vectorised] [--params FILE]]]]
 [--bridge-work-us US] [--trajectory-work-us US] [--controller-work-us US]``.
 
 Default: the six limb controllers are probes, the bridge and the trajectory the real Python
@@ -99,8 +99,12 @@ def build(out_dir: Path) -> Path:
 
 
 # How run_all_probes runs the graph: eight processes in real time or in lockstep, or one
-# process with CPU burnt (composed) or the package's computation (composed-core).
-GRAPHS = ('separate', 'lockstep', 'composed', 'composed-core')
+# process with CPU burnt (composed) or the package's computation (composed-core), in real
+# time or in lockstep.
+GRAPHS = (
+    'separate', 'lockstep', 'composed', 'composed-core', 'composed-lockstep',
+    'composed-core-lockstep',
+)  # fmt: skip
 
 
 def run_all_probes(
@@ -119,17 +123,16 @@ def run_all_probes(
     composed = graph.startswith('composed')
     warmup_s = 3.0  # discovery and the first samples
     state, pose, ref = (str(work / f) for f in ('state.bin', 'pose.bin', 'reference.bin'))
-    if graph == 'composed-core':
+    if graph.startswith('composed-core'):
         os.environ['PYTHONPATH'] = os.pathsep.join(
             [str(HERE / 'rcl_probe'), *sys.path[1:], os.environ.get('PYTHONPATH', '')]
         )  # the embedded interpreter finds core_work.py and the venv's packages
+        timing = [] if graph.endswith('lockstep') else [f'{rate_hz:g}']
+        argv = {'bridge': [graph, *timing, f'{warmup_s:g}', f'{duration_s:g}', str(work)]}
+    elif graph.startswith('composed'):
+        timing = [] if graph.endswith('lockstep') else [f'{rate_hz:g}']
         argv = {
-            'bridge': ['composed-core', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}']
-            + [str(work)]
-        }
-    elif graph == 'composed':
-        argv = {
-            'bridge': ['composed', f'{rate_hz:g}', f'{warmup_s:g}', f'{duration_s:g}', str(work)]
+            'bridge': [graph, *timing, f'{warmup_s:g}', f'{duration_s:g}', str(work)]
             + [f'{work_us[role]:g}' for role in ('bridge', 'trajectory', 'controller')]
         }
     elif graph == 'lockstep':
@@ -180,8 +183,9 @@ def run_all_probes(
     result['cpu_share']['graph' if composed else 'bridge'] = result.pop('bridge_cpu_share')
     result['graph'] = graph
     result['composed'] = composed
-    result['computation'] = 'core_work.py' if graph == 'composed-core' else 'burnt'
-    result['work_us'] = None if graph == 'composed-core' else work_us
+    core = graph.startswith('composed-core')
+    result['computation'] = 'core_work.py' if core else 'burnt'
+    result['work_us'] = None if core else work_us
     result['cores'] = os.cpu_count()
     return result
 
@@ -193,11 +197,10 @@ def main() -> int:
     parser.add_argument(
         '--all', action='store_true', help='every process a probe (the messaging floor)'
     )
-    timing = parser.add_mutually_exclusive_group()
-    timing.add_argument(
+    parser.add_argument(
         '--lockstep', action='store_true', help='with --all: step in lockstep (simulated time)'
     )
-    timing.add_argument(
+    parser.add_argument(
         '--composed', action='store_true', help='with --all: the eight nodes in one process'
     )
     parser.add_argument(
@@ -233,11 +236,10 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix='smc_stewart_c_probes_'))
     exe = build(work)
     if args.all:
-        graph = (
-            ('composed-core' if args.core else 'composed')
-            if args.composed
-            else ('lockstep' if args.lockstep else 'separate')
-        )
+        graph = ('composed-core' if args.core else 'composed') if args.composed else ''
+        if args.lockstep:
+            graph = f'{graph}-lockstep' if graph else 'lockstep'
+        graph = graph or 'separate'
         result = run_all_probes(exe, work, graph, args.rate, args.duration, work_us)
         if args.core:
             result.update(core_params=args.params, core_laws_vectorised=args.vectorised)

@@ -37,6 +37,10 @@
 //       (embedded Python) steps the simulated limbs and the forward kinematics where the
 //       bridge computes, the planner where the trajectory does, each limb's law where its
 //       controller does.
+//   probe composed-lockstep WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US]
+//   probe composed-core-lockstep WARMUP_S WINDOW_S DIR
+//       the same stepped in lockstep (as bridge-lockstep): after the bridge has published
+//       tick k the trajectory answers its /clock and each controller its state, in turn.
 //
 // A trailing WORK_US (default 0) makes a role burn that much CPU per tick (per state for a
 // controller) before it publishes: the computation of a compiled node, emulated.
@@ -432,8 +436,11 @@ static int trajectory_lockstep(const char *reference_path, const char *pose_path
   return 0;
 }
 
+// ``serve`` (composed): runs the process's other nodes on tick k's messages (stamp given)
+// before the bridge waits for the commands; NULL: they run in processes of their own.
 static int bridge_lockstep(double warmup_s, double window_s, const char *state_path,
-                           const char *pose_path, const char *clock_path) {
+                           const char *pose_path, const char *clock_path,
+                           void (*serve)(int64_t stamp)) {
   start("probe_bridge_lockstep");
   rcl_subscription_t cmd[N_LIMBS];
   for (int i = 0; i < N_LIMBS; i++) {
@@ -462,6 +469,7 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
     CHECK(rcl_publish_serialized_message(&clock_pub, &clock, NULL));
     CHECK(rcl_publish_serialized_message(&state_pub, &state, NULL));
     CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
+    if (serve) serve(stamp);
     int answered = 0, have[N_LIMBS] = {0};
     while (answered < N_LIMBS && !stop) {
       CHECK(rcl_wait_set_clear(&ws));
@@ -524,9 +532,48 @@ static void serve_composed(int64_t deadline_ns) {
   }
 }
 
-static int composed(double rate_hz, double warmup_s, double window_s, const char *dir) {
+static rcl_subscription_t t_clock, c_clock[N_LIMBS];
+static rcl_wait_set_t one_ws;
+
+// The newest stamp on ``sub`` once one at or after ``min_stamp`` has arrived (lockstep).
+static int64_t await_stamp(rcl_subscription_t *sub, int64_t min_stamp) {
+  int64_t newest = -1;
+  rmw_message_info_t info;
+  for (;;) {
+    while (rcl_take_serialized_message(sub, &c_in, &info, NULL) == RCL_RET_OK)
+      if (get_stamp(&c_in) > newest) newest = get_stamp(&c_in);
+    if (newest >= min_stamp || stop) return newest;
+    CHECK(rcl_wait_set_clear(&one_ws));
+    CHECK(rcl_wait_set_add_subscription(&one_ws, sub, NULL));
+    rcl_ret_t w = rcl_wait(&one_ws, RCL_MS_TO_NS(1000));
+    if (w != RCL_RET_OK && w != RCL_RET_TIMEOUT) exit(1);
+  }
+}
+
+static void serve_composed_lockstep(int64_t stamp) {
+  rmw_message_info_t info;
+  await_stamp(&t_clock, stamp);  // the trajectory: /clock k, the references for k + 1
+  work(TRAJECTORY);
+  put_stamp(&t_pose, stamp + TICK_NS);
+  put_stamp(&t_ref, stamp + TICK_NS);
+  CHECK(rcl_publish_serialized_message(&t_pose_pub, &t_pose, NULL));
+  CHECK(rcl_publish_serialized_message(&t_ref_pub, &t_ref, NULL));
+  for (int i = 0; i < N_LIMBS; i++) {  // each controller: state k and a reference >= k
+    await_stamp(&c_state[i], stamp);
+    await_stamp(&c_ref[i], stamp);
+    while (rcl_take_serialized_message(&c_clock[i], &c_in, &info, NULL) == RCL_RET_OK) {}
+    work_of(CONTROLLER, i);
+    put_stamp(&c_out[i], stamp);
+    CHECK(rcl_publish_serialized_message(&c_pub[i], &c_out[i], NULL));
+    c_states++;
+  }
+}
+
+static int composed(double rate_hz, double warmup_s, double window_s, const char *dir,
+                    int lockstep) {
   char path[512], name[48], topic[32];
   start("probe_trajectory");
+  if (lockstep) t_clock = subscribe(clock_ts(), "/clock");
   t_ref_pub = advertise(joint_state_ts(), "/limbs/reference");
   t_pose_pub = advertise(pose_ts(), "/platform/pose_reference");
   snprintf(path, sizeof path, "%s/reference.bin", dir);
@@ -538,6 +585,7 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
     start(name);
     c_state[i] = subscribe(joint_state_ts(), "/limbs/state");
     c_ref[i] = subscribe(joint_state_ts(), "/limbs/reference");
+    if (lockstep) c_clock[i] = subscribe(clock_ts(), "/clock");  // polled, never waited on
     snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
     c_pub[i] = advertise(joint_state_ts(), topic);
     snprintf(path, sizeof path, "%s/command_%d.bin", dir, i + 1);
@@ -546,10 +594,15 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
   c_in = buffer();
   c_ws = rcl_get_zero_initialized_wait_set();
   CHECK(rcl_wait_set_init(&c_ws, N_LIMBS, 0, 0, 0, 0, 0, &ctx, alloc));
-  char state_path[512], pose_path[512];
+  one_ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&one_ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
+  char state_path[512], pose_path[512], clock_path[512];
   snprintf(state_path, sizeof state_path, "%s/state.bin", dir);
   snprintf(pose_path, sizeof pose_path, "%s/pose.bin", dir);
-  int rc = bridge(rate_hz, warmup_s, window_s, state_path, pose_path, serve_composed);
+  snprintf(clock_path, sizeof clock_path, "%s/clock.bin", dir);
+  int rc = lockstep ? bridge_lockstep(warmup_s, window_s, state_path, pose_path, clock_path,
+                                      serve_composed_lockstep)
+                    : bridge(rate_hz, warmup_s, window_s, state_path, pose_path, serve_composed);
   report_cpu("probe composed (controller states)", c_states, "state");
   return rc;
 }
@@ -585,16 +638,27 @@ int main(int argc, char **argv) {
     "       trajectory-lockstep REFERENCE.bin POSE.bin [WORK_US] |\n"
     "       bridge-lockstep WARMUP_S WINDOW_S STATE.bin POSE.bin CLOCK.bin [WORK_US] |\n"
     "       composed RATE_HZ WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US] |\n"
-    "       composed-core RATE_HZ WARMUP_S WINDOW_S DIR\n";
+    "       composed-core RATE_HZ WARMUP_S WINDOW_S DIR |\n"
+    "       composed-lockstep WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US] |\n"
+    "       composed-core-lockstep WARMUP_S WINDOW_S DIR\n";
   const char *role = argc > 1 ? argv[1] : "";
   if (!strcmp(role, "composed-core") && argc == 6) {
     embed_core(atof(argv[2]));
-    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5]);
+    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], 0);
+  }
+  if (!strcmp(role, "composed-core-lockstep") && argc == 5) {
+    embed_core(1e9 / TICK_NS);
+    return composed(0.0, atof(argv[2]), atof(argv[3]), argv[4], 1);
   }
   if (!strcmp(role, "composed")) {
     if (argc != 6 && argc != 9) { fputs(usage, stderr); return 2; }
     for (int i = 0; argc == 9 && i < 3; i++) work_us[i] = atof(argv[6 + i]);
-    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5]);
+    return composed(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], 0);
+  }
+  if (!strcmp(role, "composed-lockstep")) {
+    if (argc != 5 && argc != 8) { fputs(usage, stderr); return 2; }
+    for (int i = 0; argc == 8 && i < 3; i++) work_us[i] = atof(argv[5 + i]);
+    return composed(0.0, atof(argv[2]), atof(argv[3]), argv[4], 1);
   }
   int n = !strcmp(role, "controller") || !strcmp(role, "controller-lockstep") ? 4
         : !strcmp(role, "trajectory") ? 5 : !strcmp(role, "trajectory-lockstep") ? 4 : 7;
@@ -607,7 +671,7 @@ int main(int argc, char **argv) {
   if (!strcmp(role, "controller-lockstep")) return controller_lockstep(atoi(argv[2]), argv[3]);
   if (!strcmp(role, "trajectory-lockstep")) return trajectory_lockstep(argv[2], argv[3]);
   if (!strcmp(role, "bridge-lockstep"))
-    return bridge_lockstep(atof(argv[2]), atof(argv[3]), argv[4], argv[5], argv[6]);
+    return bridge_lockstep(atof(argv[2]), atof(argv[3]), argv[4], argv[5], argv[6], NULL);
   if (!strcmp(role, "bridge"))
     return bridge(atof(argv[2]), atof(argv[3]), atof(argv[4]), argv[5], argv[6], NULL);
   fputs(usage, stderr);
