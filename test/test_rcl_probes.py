@@ -46,9 +46,11 @@ def test_real_time_probes_answer_every_tick_they_can(ros_domain, composed):
     assert result['work_us'] == {'bridge': 0.0, 'trajectory': 0.0, 'controller': 5.0}
 
 
-def test_lockstep_probes_step_the_graph(ros_domain):
-    result = _run(ros_domain, '--lockstep')
+@pytest.mark.parametrize('composed', [False, True], ids=['separate', 'composed'])
+def test_lockstep_probes_step_the_graph(ros_domain, composed):
+    result = _run(ros_domain, '--lockstep', *(['--composed'] * composed))
     assert result['lockstep'] is True
+    assert result['graph'] == ('composed-lockstep' if composed else 'lockstep')
     # A lockstep tick needs all six commands, each needing its reference from the
     # trajectory's answer to /clock: any tick at all proves the chain is closed.
     assert result['ticks'] > 0
