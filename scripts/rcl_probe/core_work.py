@@ -56,26 +56,22 @@ class _Graph:
         self.reference = self.planner.step(0.0)[0]
         controller = params(controller_node.DEFAULT_FILES, 'limb_controller_1')
         self.vectorised = os.environ.get('SMC_PROBE_VECTORISED') == '1'
-        if self.vectorised:
-            self.law = make_limb_controller(controller, n_limbs=N_LIMBS, period_s=self.period_s)
-            self.law.reset(
-                current_a=self.current_a,
-                voltage_v=self.voltage_v,
-                macro_position_m=self.macro,
-                tip_position_m=self.tip,
+        # One law for the six limbs, or one per limb (as the controller nodes); each starts as
+        # a controller node does at its first sample, from what acts and what is measured.
+        per_limb = [slice(i, i + 1) for i in range(N_LIMBS)]
+        groups = [slice(0, N_LIMBS)] if self.vectorised else per_limb
+        self.laws = []
+        for limbs in groups:
+            law = make_limb_controller(
+                controller, n_limbs=limbs.stop - limbs.start, period_s=self.period_s
             )
-        self.laws = [
-            make_limb_controller(controller, n_limbs=1, period_s=self.period_s)
-            for _ in range(N_LIMBS)
-        ]
-        for i, law in enumerate(self.laws):  # as a controller node at its first sample
             law.reset(
-                current_a=self.current_a[i],
-                voltage_v=self.voltage_v[i],
-                macro_position_m=self.macro[i],
-                tip_position_m=self.tip[i],
+                current_a=self.current_a[limbs],
+                voltage_v=self.voltage_v[limbs],
+                macro_position_m=self.macro[limbs],
+                tip_position_m=self.tip[limbs],
             )
-        self.steps = 0
+            self.laws.append((limbs, law))
 
     def bridge(self) -> None:
         # As BridgeNode._advance_tick: the period ends under the outputs applied at the last
@@ -92,23 +88,18 @@ class _Graph:
         self.reference = self.planner.step(self.t_s)[0]
 
     def controller(self, index: int) -> None:
-        ref = self.reference
-        if self.vectorised:
-            if index == 0:
-                current, voltage = self.law.step(
-                    ref.elongations_m, ref.elongation_rates_m_s, self.macro, self.tip
-                )
-                self.current_a[:], self.voltage_v[:] = current, voltage
-                self.steps += N_LIMBS
+        """Controller ``index``'s step: its limb's law, or (vectorised) all six at the first."""
+        if self.vectorised and index:
             return
-        current, voltage = self.laws[index].step(
-            ref.elongations_m[index : index + 1],
-            ref.elongation_rates_m_s[index : index + 1],
-            self.macro[index : index + 1],
-            self.tip[index : index + 1],
+        limbs, law = self.laws[index]
+        ref = self.reference
+        current, voltage = law.step(
+            ref.elongations_m[limbs],
+            ref.elongation_rates_m_s[limbs],
+            self.macro[limbs],
+            self.tip[limbs],
         )
-        self.current_a[index], self.voltage_v[index] = current[0], voltage[0]
-        self.steps += 1
+        self.current_a[limbs], self.voltage_v[limbs] = current, voltage
 
 
 _graph: _Graph | None = None
