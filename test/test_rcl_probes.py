@@ -1,8 +1,9 @@
-"""scripts/bench_rate_c_probes.py --all: the eight-process graph as C messaging probes.
+"""scripts/bench_rate_c_probes.py --all: the graph as C messaging probes (eight processes or
+one, in real time or in lockstep, with CPU burnt or the package's computation embedded).
 
 The probes are a measurement tool (the README's floor tables), not part of the package; this
-checks that they still build against the wheels' rcl and close the loop over DDS in both
-timings. No assertion on speed: only that every command came back to the probe bridge.
+checks that they still build against the wheels' rcl and close the loop over DDS each way.
+No assertion on speed: only that the commands came back to the probe bridge.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def _run(ros_domain, *args: str) -> dict:
 
 
 @pytest.mark.parametrize('composed', [False, True], ids=['separate', 'composed'])
-def test_real_time_probes_answer_every_tick_they_can(ros_domain, composed):
+def test_real_time_probes_close_the_loop(ros_domain, composed):
     result = _run(
         ros_domain, '--rate', '200', '--controller-work-us', '5', *(['--composed'] * composed)
     )
