@@ -134,6 +134,31 @@ static rcl_publisher_t advertise(const rosidl_message_type_support_t *ts, const 
   return pub;
 }
 
+// A limb controller's entities on the newest node: the state and the references in, its
+// command out.
+typedef struct {
+  rcl_subscription_t state, ref;
+  rcl_publisher_t command;
+} controller_io_t;
+
+static controller_io_t controller_io(int limb) {
+  char topic[32];
+  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
+  controller_io_t io = {subscribe(joint_state_ts(), "/limbs/state"),
+                        subscribe(joint_state_ts(), "/limbs/reference"),
+                        advertise(joint_state_ts(), topic)};
+  return io;
+}
+
+// The bridge's six command subscriptions, limb i + 1 at cmd[i].
+static void subscribe_commands(rcl_subscription_t cmd[N_LIMBS]) {
+  for (int i = 0; i < N_LIMBS; i++) {
+    char topic[32];
+    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
+    cmd[i] = subscribe(joint_state_ts(), topic);
+  }
+}
+
 // A serialized message holding the template file's bytes.
 static rcl_serialized_message_t load(const char *path) {
   rcl_serialized_message_t msg = rmw_get_zero_initialized_serialized_message();
@@ -149,6 +174,28 @@ static rcl_serialized_message_t buffer(void) {
   rcl_serialized_message_t msg = rmw_get_zero_initialized_serialized_message();
   if (rmw_serialized_message_init(&msg, 4096, &alloc)) exit(1);
   return msg;
+}
+
+// A wait set with room for ``n`` subscriptions.
+static rcl_wait_set_t wait_set(size_t n) {
+  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
+  CHECK(rcl_wait_set_init(&ws, n, 0, 0, 0, 0, 0, &ctx, alloc));
+  return ws;
+}
+
+// Wait up to ``timeout_ns`` for any of the ``n`` subscriptions (NULL entries left out).
+static rcl_ret_t wait_on(rcl_wait_set_t *ws, rcl_subscription_t *const *subs, int n,
+                         int64_t timeout_ns) {
+  CHECK(rcl_wait_set_clear(ws));
+  for (int i = 0; i < n; i++)
+    if (subs[i]) CHECK(rcl_wait_set_add_subscription(ws, subs[i], NULL));
+  return rcl_wait(ws, timeout_ns);
+}
+
+// Take and drop everything queued on ``sub`` (a polled subscription's backlog).
+static void drain(rcl_subscription_t *sub, rcl_serialized_message_t *scratch) {
+  rmw_message_info_t info;
+  while (rcl_take_serialized_message(sub, scratch, &info, NULL) == RCL_RET_OK) {}
 }
 
 // header.stamp (int32 sec, uint32 nanosec) right after the 4-byte CDR encapsulation header.
@@ -211,29 +258,24 @@ static void work_of(int role, int limb) {
 static void work(int role) { work_of(role, 0); }
 
 static int controller(int limb, const char *command_path) {
-  char name[32], topic[32];
+  char name[32];
   snprintf(name, sizeof name, "probe_controller_%d", limb);
   start(name);
-  rcl_subscription_t state = subscribe(joint_state_ts(), "/limbs/state");
-  rcl_subscription_t ref = subscribe(joint_state_ts(), "/limbs/reference");
-  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
-  rcl_publisher_t pub = advertise(joint_state_ts(), topic);
+  controller_io_t io = controller_io(limb);
   rcl_serialized_message_t out = load(command_path), in = buffer(), junk = buffer();
-  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
+  rcl_wait_set_t ws = wait_set(1);
+  rcl_subscription_t *waited[] = {&io.state};
   long states = 0;
   while (!stop) {
-    CHECK(rcl_wait_set_clear(&ws));
-    CHECK(rcl_wait_set_add_subscription(&ws, &state, NULL));
-    rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(100));
+    rcl_ret_t w = wait_on(&ws, waited, 1, RCL_MS_TO_NS(100));
     if (w == RCL_RET_TIMEOUT) continue;
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
-    while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK) {
-      while (rcl_take_serialized_message(&ref, &junk, &info, NULL) == RCL_RET_OK) {}
+    while (rcl_take_serialized_message(&io.state, &in, &info, NULL) == RCL_RET_OK) {
+      drain(&io.ref, &junk);
       work(CONTROLLER);
       put_stamp(&out, get_stamp(&in));
-      CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
+      CHECK(rcl_publish_serialized_message(&io.command, &out, NULL));
       states++;
     }
   }
@@ -281,11 +323,7 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
                   const char *pose_path, void (*serve)(int64_t deadline_ns)) {
   start("probe_bridge");
   rcl_subscription_t cmd[N_LIMBS];
-  for (int i = 0; i < N_LIMBS; i++) {
-    char topic[32];
-    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
-    cmd[i] = subscribe(joint_state_ts(), topic);
-  }
+  subscribe_commands(cmd);
   rcl_publisher_t state_pub = advertise(joint_state_ts(), "/limbs/state");
   rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose");
   rcl_serialized_message_t state = load(state_path), pose = load(pose_path), in = buffer();
@@ -365,38 +403,32 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
 }
 
 static int controller_lockstep(int limb, const char *command_path) {
-  char name[48], topic[32];
+  char name[48];
   snprintf(name, sizeof name, "probe_controller_lockstep_%d", limb);
   start(name);
-  rcl_subscription_t state = subscribe(joint_state_ts(), "/limbs/state");
-  rcl_subscription_t ref = subscribe(joint_state_ts(), "/limbs/reference");
+  controller_io_t io = controller_io(limb);
   rcl_subscription_t clock = subscribe(clock_ts(), "/clock");
-  snprintf(topic, sizeof topic, "/limb_%d/command", limb);
-  rcl_publisher_t pub = advertise(joint_state_ts(), topic);
   rcl_serialized_message_t out = load(command_path), in = buffer();
-  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&ws, 2, 0, 0, 0, 0, 0, &ctx, alloc));
+  rcl_wait_set_t ws = wait_set(2);
   int64_t pending = -1, latest_ref = -1;  // the state waiting for its reference; newest ref
   long states = 0;
   while (!stop) {
-    CHECK(rcl_wait_set_clear(&ws));
-    CHECK(rcl_wait_set_add_subscription(&ws, &state, NULL));
-    if (pending >= 0) CHECK(rcl_wait_set_add_subscription(&ws, &ref, NULL));
-    rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(100));
+    rcl_subscription_t *waited[] = {&io.state, pending >= 0 ? &io.ref : NULL};
+    rcl_ret_t w = wait_on(&ws, waited, 2, RCL_MS_TO_NS(100));
     if (w == RCL_RET_TIMEOUT) continue;
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
-    while (rcl_take_serialized_message(&clock, &in, &info, NULL) == RCL_RET_OK) {}
-    while (rcl_take_serialized_message(&ref, &in, &info, NULL) == RCL_RET_OK) {
+    drain(&clock, &in);
+    while (rcl_take_serialized_message(&io.ref, &in, &info, NULL) == RCL_RET_OK) {
       int64_t stamp = get_stamp(&in);
       if (stamp > latest_ref) latest_ref = stamp;
     }
-    while (rcl_take_serialized_message(&state, &in, &info, NULL) == RCL_RET_OK)
+    while (rcl_take_serialized_message(&io.state, &in, &info, NULL) == RCL_RET_OK)
       pending = get_stamp(&in);
     if (pending >= 0 && latest_ref >= pending) {
       work(CONTROLLER);
       put_stamp(&out, pending);
-      CHECK(rcl_publish_serialized_message(&pub, &out, NULL));
+      CHECK(rcl_publish_serialized_message(&io.command, &out, NULL));
       pending = -1;
       states++;
     }
@@ -412,13 +444,11 @@ static int trajectory_lockstep(const char *reference_path, const char *pose_path
   rcl_publisher_t ref_pub = advertise(joint_state_ts(), "/limbs/reference");
   rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose_reference");
   rcl_serialized_message_t ref = load(reference_path), pose = load(pose_path), in = buffer();
-  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
+  rcl_wait_set_t ws = wait_set(1);
+  rcl_subscription_t *waited[] = {&clock};
   long ticks = 0;
   while (!stop) {
-    CHECK(rcl_wait_set_clear(&ws));
-    CHECK(rcl_wait_set_add_subscription(&ws, &clock, NULL));
-    rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(100));
+    rcl_ret_t w = wait_on(&ws, waited, 1, RCL_MS_TO_NS(100));
     if (w == RCL_RET_TIMEOUT) continue;
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
@@ -443,18 +473,13 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
                            void (*serve)(int64_t stamp)) {
   start("probe_bridge_lockstep");
   rcl_subscription_t cmd[N_LIMBS];
-  for (int i = 0; i < N_LIMBS; i++) {
-    char topic[32];
-    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
-    cmd[i] = subscribe(joint_state_ts(), topic);
-  }
+  subscribe_commands(cmd);
   rcl_publisher_t clock_pub = advertise(clock_ts(), "/clock");
   rcl_publisher_t state_pub = advertise(joint_state_ts(), "/limbs/state");
   rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose");
   rcl_serialized_message_t state = load(state_path), pose = load(pose_path);
   rcl_serialized_message_t clock = load(clock_path), in = buffer();
-  rcl_wait_set_t ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&ws, N_LIMBS, 0, 0, 0, 0, 0, &ctx, alloc));
+  rcl_wait_set_t ws = wait_set(N_LIMBS);
   struct timespec pause = {(time_t)warmup_s, (long)((warmup_s - (long)warmup_s) * 1e9)};
   nanosleep(&pause, NULL);  // discovery
   int64_t t0 = now_ns(CLOCK_MONOTONIC), end = t0 + (int64_t)(window_s * 1e9), now = t0;
@@ -472,10 +497,9 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
     if (serve) serve(stamp);
     int answered = 0, have[N_LIMBS] = {0};
     while (answered < N_LIMBS && !stop) {
-      CHECK(rcl_wait_set_clear(&ws));
-      for (int i = 0; i < N_LIMBS; i++)
-        if (!have[i]) CHECK(rcl_wait_set_add_subscription(&ws, &cmd[i], NULL));
-      rcl_ret_t w = rcl_wait(&ws, RCL_MS_TO_NS(1000));
+      rcl_subscription_t *waited[N_LIMBS];
+      for (int i = 0; i < N_LIMBS; i++) waited[i] = have[i] ? NULL : &cmd[i];
+      rcl_ret_t w = wait_on(&ws, waited, N_LIMBS, RCL_MS_TO_NS(1000));
       if (w == RCL_RET_TIMEOUT) { stalls++; break; }  // a lost start: tick again
       if (w != RCL_RET_OK) return 1;
       rmw_message_info_t info;
@@ -498,8 +522,9 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
 
 // ---- composed: the trajectory and six controllers served between the bridge's ticks ----------
 
-static rcl_subscription_t c_state[N_LIMBS], c_ref[N_LIMBS];
-static rcl_publisher_t c_pub[N_LIMBS], t_ref_pub, t_pose_pub;
+static controller_io_t c_io[N_LIMBS];
+static rcl_subscription_t *c_waited[N_LIMBS];  // the six state subscriptions
+static rcl_publisher_t t_ref_pub, t_pose_pub;
 static rcl_serialized_message_t c_out[N_LIMBS], c_in, t_ref, t_pose;
 static rcl_wait_set_t c_ws;
 static long c_states = 0;
@@ -514,18 +539,15 @@ static void serve_composed(int64_t deadline_ns) {
   for (;;) {  // the controllers, as a single-threaded executor, until the deadline
     int64_t left = deadline_ns - now_ns(CLOCK_MONOTONIC);
     if (left <= 0 || stop) return;
-    CHECK(rcl_wait_set_clear(&c_ws));
-    for (int i = 0; i < N_LIMBS; i++) CHECK(rcl_wait_set_add_subscription(&c_ws, &c_state[i], NULL));
-    rcl_ret_t w = rcl_wait(&c_ws, left);
-    if (w != RCL_RET_OK) return;  // timeout: the deadline
+    if (wait_on(&c_ws, c_waited, N_LIMBS, left) != RCL_RET_OK) return;  // timeout: deadline
     rmw_message_info_t info;
     for (int i = 0; i < N_LIMBS; i++) {
-      while (rcl_take_serialized_message(&c_state[i], &c_in, &info, NULL) == RCL_RET_OK) {
+      while (rcl_take_serialized_message(&c_io[i].state, &c_in, &info, NULL) == RCL_RET_OK) {
         int64_t state_stamp = get_stamp(&c_in);
-        while (rcl_take_serialized_message(&c_ref[i], &c_in, &info, NULL) == RCL_RET_OK) {}
+        drain(&c_io[i].ref, &c_in);
         work_of(CONTROLLER, i);
         put_stamp(&c_out[i], state_stamp);
-        CHECK(rcl_publish_serialized_message(&c_pub[i], &c_out[i], NULL));
+        CHECK(rcl_publish_serialized_message(&c_io[i].command, &c_out[i], NULL));
         c_states++;
       }
     }
@@ -543,15 +565,12 @@ static int64_t await_stamp(rcl_subscription_t *sub, int64_t min_stamp) {
     while (rcl_take_serialized_message(sub, &c_in, &info, NULL) == RCL_RET_OK)
       if (get_stamp(&c_in) > newest) newest = get_stamp(&c_in);
     if (newest >= min_stamp || stop) return newest;
-    CHECK(rcl_wait_set_clear(&one_ws));
-    CHECK(rcl_wait_set_add_subscription(&one_ws, sub, NULL));
-    rcl_ret_t w = rcl_wait(&one_ws, RCL_MS_TO_NS(1000));
+    rcl_ret_t w = wait_on(&one_ws, &sub, 1, RCL_MS_TO_NS(1000));
     if (w != RCL_RET_OK && w != RCL_RET_TIMEOUT) exit(1);
   }
 }
 
 static void serve_composed_lockstep(int64_t stamp) {
-  rmw_message_info_t info;
   await_stamp(&t_clock, stamp);  // the trajectory: /clock k, the references for k + 1
   work(TRAJECTORY);
   put_stamp(&t_pose, stamp + TICK_NS);
@@ -559,19 +578,19 @@ static void serve_composed_lockstep(int64_t stamp) {
   CHECK(rcl_publish_serialized_message(&t_pose_pub, &t_pose, NULL));
   CHECK(rcl_publish_serialized_message(&t_ref_pub, &t_ref, NULL));
   for (int i = 0; i < N_LIMBS; i++) {  // each controller: state k and a reference >= k
-    await_stamp(&c_state[i], stamp);
-    await_stamp(&c_ref[i], stamp);
-    while (rcl_take_serialized_message(&c_clock[i], &c_in, &info, NULL) == RCL_RET_OK) {}
+    await_stamp(&c_io[i].state, stamp);
+    await_stamp(&c_io[i].ref, stamp);
+    drain(&c_clock[i], &c_in);
     work_of(CONTROLLER, i);
     put_stamp(&c_out[i], stamp);
-    CHECK(rcl_publish_serialized_message(&c_pub[i], &c_out[i], NULL));
+    CHECK(rcl_publish_serialized_message(&c_io[i].command, &c_out[i], NULL));
     c_states++;
   }
 }
 
 static int composed(double rate_hz, double warmup_s, double window_s, const char *dir,
                     int lockstep) {
-  char path[512], name[48], topic[32];
+  char path[512], name[48];
   start("probe_trajectory");
   if (lockstep) t_clock = subscribe(clock_ts(), "/clock");
   t_ref_pub = advertise(joint_state_ts(), "/limbs/reference");
@@ -583,19 +602,15 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
   for (int i = 0; i < N_LIMBS; i++) {
     snprintf(name, sizeof name, "probe_controller_%d", i + 1);
     start(name);
-    c_state[i] = subscribe(joint_state_ts(), "/limbs/state");
-    c_ref[i] = subscribe(joint_state_ts(), "/limbs/reference");
+    c_io[i] = controller_io(i + 1);
+    c_waited[i] = &c_io[i].state;
     if (lockstep) c_clock[i] = subscribe(clock_ts(), "/clock");  // polled, never waited on
-    snprintf(topic, sizeof topic, "/limb_%d/command", i + 1);
-    c_pub[i] = advertise(joint_state_ts(), topic);
     snprintf(path, sizeof path, "%s/command_%d.bin", dir, i + 1);
     c_out[i] = load(path);
   }
   c_in = buffer();
-  c_ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&c_ws, N_LIMBS, 0, 0, 0, 0, 0, &ctx, alloc));
-  one_ws = rcl_get_zero_initialized_wait_set();
-  CHECK(rcl_wait_set_init(&one_ws, 1, 0, 0, 0, 0, 0, &ctx, alloc));
+  c_ws = wait_set(N_LIMBS);
+  one_ws = wait_set(1);
   char state_path[512], pose_path[512], clock_path[512];
   snprintf(state_path, sizeof state_path, "%s/state.bin", dir);
   snprintf(pose_path, sizeof pose_path, "%s/pose.bin", dir);
