@@ -74,7 +74,11 @@
       macro_observer:                 # SMC disturbance observer (4.2)-(4.9) on m_N, K_N
         c_per_s: 100.0
         d_per_s: 100.0
-        gain_k: 800.0                 # K (N s^2/m)
+        # K (N s^2/m). 400: the bristle-held nut stays stiller under the tip sensor's noise
+        # (platform p_x 50 um 1.76 nm, 20.9x better than single stage; wider margins,
+        # 15.2 dB / 43.1 deg); 800 (before 2026-12-18, presets/fast_moves.yaml) rejects the
+        # fast limb moves' friction sooner (limb 1.5 mm sigmoid 5.4 nm against 11.3 nm).
+        gain_k: 400.0
         derivative: backward
         derivative_filter_hz: 0.0
         alpha: 1.0                    # compensation gain of (4.9)
@@ -93,10 +97,10 @@
         feedforward: true
         feedforward_source: measured  # measured | model
         # Tracker bandwidth (Hz): lower averages more of the 1 nm tip sensor's noise (holding,
-        # slow moves), higher follows the macro errors of fast moves. 15 Hz: platform p_x
-        # 50 um 2.4 nm, limb 1.5 mm sigmoid 5.4 nm; 10 Hz: 2.2 / 6.5 nm; 30 Hz: 2.8 / 3.6 nm
-        # (presets/fine_positioning.yaml for slow fine moves).
-        feedforward_filter_hz: 15.0
+        # slow moves), higher follows the macro errors of fast moves. With the macro
+        # observer's K 400: 10 Hz platform p_x 50 um 1.76 nm, limb 1.5 mm sigmoid 11.3 nm;
+        # 15 Hz 1.9 / 9.7 nm; 30 Hz 2.3 / 6.3 nm (presets/fast_moves.yaml: K 800, 15 Hz).
+        feedforward_filter_hz: 10.0
         # After a (re)start the piezo's centre moves from where the piezo stands to centre_m
         # along a quintic over this time (s), the nut with it (the macro target); 0 = a step
         # (the nut then runs at its current limit: 1 um of tip error at start-up, 18 nm now).

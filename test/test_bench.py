@@ -39,31 +39,53 @@ def test_platform_rows_cover_every_controller_and_dual_stage_wins(params):
         assert dual < pid_single
         # issue 7: SMC + observer at least 3x better than PID where friction dominates
         assert 3 * by[scenario, 'smc_dob_single'].rms_error_m < pid_single
-        # with the measured-nut feed-forward, every platform row within 3 nm and at least 12x
-        # better than the single stage (20x: the fine-positioning preset, below)
-        assert dual <= 3e-9 and 12 * dual <= by[scenario, 'smc_dob_single'].rms_error_m
-    # issue 7: the platform's 50 um move within 10 nm RMS with the dual stage
+        # every platform row within 2.5 nm and at least 20x better than the single stage (the
+        # defaults since 2026-12-18: macro observer K 400, feed-forward tracker 10 Hz)
+        assert dual <= 2.5e-9 and 20 * dual <= by[scenario, 'smc_dob_single'].rms_error_m
+    # issue 7: the platform's 50 um move within 10 nm RMS with the dual stage, and at least 20x
+    # better than with the single stage (asserted above for every row)
     assert by['platform_px_50um', 'smc_dob_dual'].rms_error_m <= 10e-9
     assert all(math.isfinite(r.rms_error_m) and r.max_error_m >= r.rms_error_m for r in rows)
 
 
 @pytest.mark.slow
-def test_the_fine_positioning_preset_is_20x_better_than_single_stage_at_50um():
-    """issue 7's 20x on platform_px_50um, with config/presets/fine_positioning.yaml (quieter
-    holding and slow moves; the defaults trade some of it for fast moves)."""
-    from smc_stewart.benchmarks.tracking import platform_move, platform_row
-    from smc_stewart.core.params import config_dir
-
-    fine = load_params(
-        ['system', 'platform', 'limb'], [config_dir() / 'presets' / 'fine_positioning.yaml']
+def test_the_fast_moves_preset_trades_the_platform_rows_for_fast_limb_moves(params):
+    """config/presets/fast_moves.yaml (the defaults before 2026-12-18: macro observer K 800,
+    tracker 15 Hz) rejects a fast move's friction sooner and passes more sensor noise: the
+    1.5 mm limb sigmoid about halves (11.3 -> 5.4 nm), the 50 um platform row loses its 20x
+    (1.76 -> 2.41 nm). fine_positioning.yaml, kept for the command lines naming it, is the
+    defaults."""
+    from smc_stewart.benchmarks.tracking import (
+        HOLD_BEFORE_S,
+        MOVE_DURATION_S,
+        SETTLE_AFTER_S,
+        platform_move,
+        platform_row,
     )
-    move = platform_move(fine, 50e-6)
-    rms = {
-        mode: platform_row(fine, 'platform_px_50um', move, mode).rms_error_m
-        for mode in ('smc_dob_dual', 'smc_dob_single')
-    }
-    assert rms['smc_dob_dual'] < 1.85e-9
-    assert 20 * rms['smc_dob_dual'] <= rms['smc_dob_single']
+    from smc_stewart.core.params import config_dir
+    from smc_stewart.core.simulation import sigmoid_profile, simulate_limb
+
+    presets = config_dir() / 'presets'
+    base = ['system', 'platform', 'limb']
+    fast = load_params(base, [presets / 'fast_moves.yaml'])
+    fine = load_params(base, [presets / 'fine_positioning.yaml'])
+    assert fine == params
+    assert fast != params
+
+    def limb_1p5mm(p):  # the limb_sigmoid_1.5mm row, dual stage
+        total_s = HOLD_BEFORE_S + MOVE_DURATION_S + SETTLE_AFTER_S
+        ref, rate = sigmoid_profile(
+            1.5e-3, MOVE_DURATION_S, 1.0 / p['rate_hz'], start_s=HOLD_BEFORE_S, total_s=total_s
+        )
+        res = simulate_limb(p, 'smc_dob_dual', ref, rate, evaluate_from_s=HOLD_BEFORE_S)
+        return float(res.rms_error_m[0])
+
+    def platform_50um(p):
+        move = platform_move(p, 50e-6)
+        return platform_row(p, 'platform_px_50um', move, 'smc_dob_dual').rms_error_m
+
+    assert limb_1p5mm(fast) < 0.6 * limb_1p5mm(params)
+    assert platform_50um(fast) > 1.25 * platform_50um(params)
 
 
 @pytest.mark.ros

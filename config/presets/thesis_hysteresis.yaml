@@ -5,9 +5,9 @@
 # smc_stewart.core.hysteresis.quasi_static_loop_width.
 # With a loop this wide the nominal piezo model's offset changes faster as the voltage moves, so
 # the tip-aided nut estimate allows it to drift faster (`smc-stewart bench tracking --params`
-# this file: platform p_x 0.2 mm / 0.1 mm / 50 um 9.8 / 10.6 / 10.1 nm; at the default drift
-# of 1e-8 m/s p_x 50 um / 0.2 mm 12.0 / 13.3 nm; p_x 50 um 9.2-11.2 nm for drifts from 1e-7
-# to 1e-6 m/s).
+# this file: platform p_x 0.2 mm / 0.1 mm / 50 um 9.6 / 9.2 / 8.2 nm; at the default drift
+# of 1e-8 m/s p_x 50 um 9.4 nm. With the defaults before 2026-12-18, presets/fast_moves.yaml:
+# 9.8 / 10.6 / 10.1 nm, and 12.0 nm at 1e-8 m/s; 9.2-11.2 nm for drifts from 1e-7 to 1e-6).
 /**:
   ros__parameters:
     plant:
