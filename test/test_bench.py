@@ -188,3 +188,19 @@ def test_tracking_plots_show_every_row_of_a_group(params, tmp_path):
     assert path.name == 'tracking_piezo.png' and path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     t, rms = windowed_rms(np.arange(100) * 1e-3, np.r_[np.ones(60), -2 * np.ones(40)])
     assert rms == pytest.approx([1.0, 1.0, 1.0, 2.0, 2.0]) and t[0] == pytest.approx(0.0095)
+
+
+def test_bench_rate_says_when_the_controllers_never_stepped_for_stale_samples():
+    from smc_stewart.benchmarks.rate import _stale_reason
+
+    limbs = {
+        'limb_controller_2': {'steps': '0', 'stale_samples_dropped': '1500'},
+        'limb_controller_1': {'steps': '12', 'stale_samples_dropped': '40'},  # it did step
+        'limb_controller_3': {'steps': '0', 'stale_samples_dropped': '0'},  # nothing came
+    }
+    reason = _stale_reason(limbs, 2000.0)
+    assert reason == (
+        ': limb_controller_2 (1500 dropped) never stepped, every state sample reaching them '
+        'older than stale_sample_periods: the graph cannot keep up with 2000 Hz here'
+    )
+    assert _stale_reason({'limb_controller_1': limbs['limb_controller_1']}, 2000.0) == ''

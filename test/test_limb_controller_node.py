@@ -96,3 +96,40 @@ def test_a_restart_commands_what_a_freshly_restarted_law_does(controller):
     expected = _fresh_law_command(twin, (0.0, 20.0), 6e-9, 9e-9)
     node._compute((3_000_000, 6e-9, 9e-9, 0.0, 20.0), REFERENCE)  # held: not the law's outputs
     assert _command(sent[-1]) == expected
+
+
+def _state(stamp_ns: int) -> bytes:
+    from smc_stewart.nodes import messages as m
+
+    values = np.zeros((m.N_LIMBS, 2))
+    values[:, 1] = 2e-9  # tip
+    return m.STATE_LAYOUT.encode(stamp_ns, position=values.ravel(), effort=np.zeros(12))
+
+
+def test_stale_samples_are_dropped_and_a_sustained_run_of_them_is_reported(controller):
+    """Real time: a sample older than stale_sample_periods on arrival is not answered (its
+    command would act on the past); when every sample arrives that late the controller sends
+    nothing at all, so it says so once a second of samples, naming the limb and the age."""
+    node, sent = controller
+    warnings: list[str] = []
+    node.get_logger = lambda: type('Log', (), {'warning': staticmethod(warnings.append)})()
+    node._on_reference(_reference(0))
+    rate = node._stale_warn_every  # samples per second at the loop rate (1 kHz)
+    for _ in range(2 * rate):
+        node._on_state(_state(node.get_clock().now().nanoseconds - 10_000_000))  # 10 ms old
+    assert sent == []  # none of them answered
+    assert node._stale_samples == 2 * rate
+    assert len(warnings) == 2
+    assert 'limb 1:' in warnings[0] and f'{rate} state samples in a row' in warnings[0]
+    assert 'older than stale_sample_periods (2 ms; this one 10.' in warnings[0]
+    # A fresh sample is answered and the run starts over.
+    node._on_state(_state(node.get_clock().now().nanoseconds))
+    assert len(sent) == 1 and node._stale_in_a_row == 0
+
+
+def _reference(stamp_ns: int) -> bytes:
+    from smc_stewart.nodes import messages as m
+
+    return m.REFERENCE_LAYOUT.encode(
+        stamp_ns, position=np.full(m.N_LIMBS, REFERENCE[0]), velocity=np.zeros(m.N_LIMBS)
+    )

@@ -20,6 +20,22 @@ CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
 MAX_RE_ENABLES = 3  # attempts to leave a start-up safe hold before the window
 
 
+def _stale_reason(limbs: dict[str, dict[str, str]], rate_hz: float) -> str:
+    """Why the controllers sent nothing, when it is that they dropped every sample as stale."""
+    dropped = {
+        name: int(float(values.get('stale_samples_dropped', 0)))
+        for name, values in sorted(limbs.items())
+        if float(values.get('steps', 0)) == 0 and float(values.get('stale_samples_dropped', 0))
+    }
+    if not dropped:
+        return ''
+    counts = ', '.join(f'{name} ({n} dropped)' for name, n in dropped.items())
+    return (
+        f': {counts} never stepped, every state sample reaching them older than '
+        f'stale_sample_periods: the graph cannot keep up with {rate_hz:g} Hz here'
+    )
+
+
 def _cpu_s(pid: int) -> float:
     """User + system CPU time of a process (s), 0 if it has gone."""
     try:
@@ -63,6 +79,7 @@ def run_rate_benchmark(
         make_specs([*params_files, str(override)], composed=composed), log_dir=work_dir / 'logs'
     )
     bridge: dict[str, str] = {}
+    limbs: dict[str, dict[str, str]] = {}  # the limb controllers' last diagnostics, by name
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('smc_stewart_bench_rate')
 
@@ -72,6 +89,8 @@ def run_rate_benchmark(
                 bridge.clear()
                 bridge.update({kv.key: kv.value for kv in status.values})
                 bridge['_received'] = str(time.monotonic())
+            elif status.name.startswith('limb_controller'):
+                limbs[status.name] = {kv.key: kv.value for kv in status.values}
 
     node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, on_diag, 50)
     enable = node.create_client(Trigger, m.ENABLE_SERVICE)
@@ -108,6 +127,7 @@ def run_rate_benchmark(
             raise RuntimeError(
                 f'graph not running within {startup_timeout_s:g} s '
                 f'(bridge: {bridge.get("state", "no diagnostics")}; logs in {work_dir / "logs"})'
+                + _stale_reason(limbs, rate_hz)
             )
         spin_for(1.0)  # past the start-up transient
         # A start-up transient (the last controller process still warming up) can trip the

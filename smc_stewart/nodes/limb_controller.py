@@ -7,8 +7,10 @@ steps the law once and publishes ``/limb_<i>/command`` stamped t_k (motor curren
 voltage V in ``effort``).
 
 Lockstep: the command for t_k is computed only when both the state and the reference of
-t_k are here, whichever arrives second. Real time: the newest reference is used. A sample
-is never stepped twice.
+t_k are here, whichever arrives second. Real time: the newest reference is used, and a state
+sample older than ``stale_sample_periods`` on arrival is dropped (its command would act on
+the past); a second's worth of samples dropped in a row is logged as a warning, since the
+limb then gets no command at all. A sample is never stepped twice.
 
 Hold detection: the state message reports the outputs in force; when they differ from this
 node's last command the limb was held (or the drive was waiting), so the law restarts
@@ -85,6 +87,8 @@ class LimbControllerNode(Node):
             require_int(params, 'stale_sample_periods', min_value=1) * 1e9 / rate_hz
         )
         self._stale_samples = 0
+        self._stale_in_a_row = 0  # consecutive samples dropped as stale (the warning's count)
+        self._stale_warn_every = max(1, int(rate_hz))  # a second of samples
 
         self._refs: OrderedDict[int, tuple[float, float]] = OrderedDict()
         self._latest_ref: tuple[float, float] | None = None
@@ -163,7 +167,11 @@ class LimbControllerNode(Node):
                 # behind); computing on it would only send a command for the past. Drop it
                 # and answer the newest sample instead.
                 self._stale_samples += 1
+                self._stale_in_a_row += 1
+                if self._stale_in_a_row % self._stale_warn_every == 0:
+                    self._warn_stale(age_ns)  # a second of samples dropped: say so, once a second
                 return
+            self._stale_in_a_row = 0
         sample = (
             stamp_ns,
             float(macro[self.index]),
@@ -182,6 +190,15 @@ class LimbControllerNode(Node):
                 set_polled(self._ref_sub, False)  # so wait for it (real time: the next sample)
             return
         self._compute(sample, ref)
+
+    def _warn_stale(self, age_ns: int) -> None:
+        """Say why no command comes while every sample arrives too old (sustained overload)."""
+        self.get_logger().warning(
+            f'limb {self.limb}: {self._stale_in_a_row} state samples in a row arrived older '
+            f'than stale_sample_periods ({self._stale_sample_ns / 1e6:g} ms; this one '
+            f'{age_ns / 1e6:.2f} ms) and were dropped: this process cannot keep up with the '
+            'loop rate, and the bridge holds the limbs while no command comes'
+        )
 
     # ---- the law --------------------------------------------------------------------------
 
