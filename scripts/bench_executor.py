@@ -1,12 +1,13 @@
-"""CPU per delivered message: rclpy's SingleThreadedExecutor against our TickExecutor.
+"""CPU per delivered message: rclpy's SingleThreadedExecutor and EventsExecutor against ours.
 
 Usage: ``.venv/bin/python scripts/bench_executor.py [--messages N]`` (set ``ROS_DOMAIN_ID``
 to a free domain). One process, two nodes over DDS: a publisher, and a subscriber shaped
 like a limb controller (two subscriptions, a diagnostics timer, the parameter services every
 node has). Each round publishes one JointState and spins until it has been delivered;
 printed: the median over 5 repetitions of process CPU time per round (publish + wait +
-take + callback), for each executor, and their ratio. CPU time, so the machine's other load
-inflates the figures less than wall time would.
+take + callback), for each executor (``SingleThreadedExecutor``, rclpy's experimental
+``EventsExecutor``, spun from the main thread, and our ``TickExecutor``), and their ratios to
+ours. CPU time, so the machine's other load inflates the figures less than wall time would.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
 from smc_stewart.nodes.tick_executor import TickExecutor
@@ -43,7 +45,12 @@ def main() -> None:
     parser.add_argument('--messages', type=int, default=2000)
     args = parser.parse_args()
     rclpy.init()
-    results: dict[str, list[float]] = {'single_threaded': [], 'tick': []}
+    results: dict[str, list[float]] = {'single_threaded': [], 'events': [], 'tick': []}
+    make = {
+        'single_threaded': SingleThreadedExecutor,
+        'events': EventsExecutor,
+        'tick': TickExecutor,
+    }
     for _ in range(5):
         for name in results:
             sender = rclpy.create_node('bench_executor_pub')
@@ -53,7 +60,7 @@ def main() -> None:
             receiver.create_subscription(JointState, '/bench_executor', received.append, 10)
             receiver.create_subscription(JointState, '/bench_executor_other', print, 10)
             receiver.create_timer(0.5, lambda: None)
-            executor = TickExecutor() if name == 'tick' else SingleThreadedExecutor()
+            executor = make[name]()
             executor.add_node(receiver)
             while publisher.get_subscription_count() < 1:
                 time.sleep(0.01)
@@ -62,11 +69,12 @@ def main() -> None:
             executor.shutdown()
             receiver.destroy_node()
             sender.destroy_node()
-    single = statistics.median(results['single_threaded'])
-    tick = statistics.median(results['tick'])
-    print(f'SingleThreadedExecutor: {single:7.1f} us CPU per message (median of 5)')
-    print(f'TickExecutor:           {tick:7.1f} us CPU per message (median of 5)')
-    print(f'ratio:                  {single / tick:7.2f}')
+    medians = {name: statistics.median(values) for name, values in results.items()}
+    tick = medians['tick']
+    for name, label in (('single_threaded', 'SingleThreadedExecutor'),
+                        ('events', 'EventsExecutor'), ('tick', 'TickExecutor')):  # fmt: skip
+        print(f'{label + ":":24s}{medians[name]:7.1f} us CPU per message (median of 5), '
+              f'{medians[name] / tick:5.2f}x ours')  # fmt: skip
     rclpy.shutdown()
 
 

@@ -171,12 +171,41 @@ def test_the_executor_choice_is_checked():
     from smc_stewart.nodes.common import EXECUTOR_ENV, make_executor
 
     old = os.environ.get(EXECUTOR_ENV)
-    os.environ[EXECUTOR_ENV] = 'events'
+    os.environ[EXECUTOR_ENV] = 'multi_threaded'
     try:
-        with pytest.raises(ConfigError, match="SMC_STEWART_EXECUTOR='events'"):
+        with pytest.raises(ConfigError, match="SMC_STEWART_EXECUTOR='multi_threaded'"):
             make_executor()
     finally:
         if old is None:
             del os.environ[EXECUTOR_ENV]
+        else:
+            os.environ[EXECUTOR_ENV] = old
+
+
+def test_rclpys_executors_can_be_chosen_for_comparison():
+    import os
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from smc_stewart.nodes.common import EXECUTOR_ENV, make_executor
+    from smc_stewart.nodes.tick_executor import TickExecutor
+
+    old = os.environ.get(EXECUTOR_ENV)
+    rclpy.init()
+    try:
+        kinds = {}
+        for choice in ('tick', 'single_threaded', 'events', ''):
+            os.environ[EXECUTOR_ENV] = choice
+            executor = make_executor()
+            kinds[choice] = type(executor).__name__
+            executor.shutdown()
+        assert kinds['tick'] == kinds[''] == TickExecutor.__name__
+        assert kinds['single_threaded'] == SingleThreadedExecutor.__name__
+        assert kinds['events'] == 'EventsExecutor'
+    finally:
+        rclpy.try_shutdown()
+        if old is None:
+            os.environ.pop(EXECUTOR_ENV, None)
         else:
             os.environ[EXECUTOR_ENV] = old

@@ -89,17 +89,24 @@ def poll_sim_clock(node: Node) -> Callable[[], None]:
 
 
 EXECUTOR_ENV = 'SMC_STEWART_EXECUTOR'
-EXECUTORS = ('tick', 'single_threaded')
+EXECUTORS = ('tick', 'single_threaded', 'events')
 
 
 def make_executor():
     """The executor of every node process: :class:`TickExecutor` unless the environment says
-    ``SMC_STEWART_EXECUTOR=single_threaded`` (rclpy's own, for comparison)."""
+    ``SMC_STEWART_EXECUTOR=single_threaded`` (rclpy's own) or ``events`` (rclpy's
+    experimental ``EventsExecutor``, spun from the main thread), for comparison. With rclpy
+    7.1.6 the graph does not run on ``events`` (README, "Real-time loop"): it is there to
+    re-test a later rclpy."""
     choice = os.environ.get(EXECUTOR_ENV, 'tick') or 'tick'
     if choice not in EXECUTORS:
         raise ConfigError(f'{EXECUTOR_ENV}={choice!r}: expected one of {EXECUTORS}')
     if choice == 'single_threaded':
         return SingleThreadedExecutor()
+    if choice == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
     from smc_stewart.nodes.tick_executor import TickExecutor
 
     return TickExecutor()
