@@ -257,6 +257,37 @@ static void work_of(int role, int limb) {
 }
 static void work(int role) { work_of(role, 0); }
 
+// A controller's answer to the state of ``stamp``: its computation, then the command
+// (``limb``: 0-based, which law the composed core steps).
+static void answer_state(controller_io_t *io, rcl_serialized_message_t *out, int limb,
+                         int64_t stamp) {
+  work_of(CONTROLLER, limb);
+  put_stamp(out, stamp);
+  CHECK(rcl_publish_serialized_message(&io->command, out, NULL));
+}
+
+// The trajectory's publications (the limb references and the pose reference), their
+// templates, and one tick of it: its computation, then both stamped ``stamp``.
+typedef struct {
+  rcl_publisher_t ref_pub, pose_pub;
+  rcl_serialized_message_t ref, pose;
+} trajectory_io_t;
+
+static trajectory_io_t trajectory_io(const char *reference_path, const char *pose_path) {
+  trajectory_io_t t = {advertise(joint_state_ts(), "/limbs/reference"),
+                       advertise(pose_ts(), "/platform/pose_reference"), load(reference_path),
+                       load(pose_path)};
+  return t;
+}
+
+static void publish_references(trajectory_io_t *t, int64_t stamp) {
+  work(TRAJECTORY);
+  put_stamp(&t->pose, stamp);
+  put_stamp(&t->ref, stamp);
+  CHECK(rcl_publish_serialized_message(&t->pose_pub, &t->pose, NULL));
+  CHECK(rcl_publish_serialized_message(&t->ref_pub, &t->ref, NULL));
+}
+
 static int controller(int limb, const char *command_path) {
   char name[32];
   snprintf(name, sizeof name, "probe_controller_%d", limb);
@@ -273,9 +304,7 @@ static int controller(int limb, const char *command_path) {
     rmw_message_info_t info;
     while (rcl_take_serialized_message(&io.state, &in, &info, NULL) == RCL_RET_OK) {
       drain(&io.ref, &junk);
-      work(CONTROLLER);
-      put_stamp(&out, get_stamp(&in));
-      CHECK(rcl_publish_serialized_message(&io.command, &out, NULL));
+      answer_state(&io, &out, limb - 1, get_stamp(&in));
       states++;
     }
   }
@@ -286,19 +315,12 @@ static int controller(int limb, const char *command_path) {
 
 static int trajectory(double rate_hz, const char *reference_path, const char *pose_path) {
   start("probe_trajectory");
-  rcl_publisher_t ref_pub = advertise(joint_state_ts(), "/limbs/reference");
-  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose_reference");
-  rcl_serialized_message_t ref = load(reference_path), pose = load(pose_path);
+  trajectory_io_t t = trajectory_io(reference_path, pose_path);
   int64_t period = (int64_t)(1e9 / rate_hz), next = now_ns(CLOCK_MONOTONIC) + period;
   long ticks = 0;
   while (!stop) {
     sleep_until(&next, period);
-    work(TRAJECTORY);
-    int64_t stamp = now_ns(CLOCK_REALTIME);
-    put_stamp(&pose, stamp);
-    put_stamp(&ref, stamp);
-    CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
-    CHECK(rcl_publish_serialized_message(&ref_pub, &ref, NULL));
+    publish_references(&t, now_ns(CLOCK_REALTIME));
     ticks++;
   }
   report_cpu("probe trajectory", ticks, "tick");
@@ -426,9 +448,7 @@ static int controller_lockstep(int limb, const char *command_path) {
     while (rcl_take_serialized_message(&io.state, &in, &info, NULL) == RCL_RET_OK)
       pending = get_stamp(&in);
     if (pending >= 0 && latest_ref >= pending) {
-      work(CONTROLLER);
-      put_stamp(&out, pending);
-      CHECK(rcl_publish_serialized_message(&io.command, &out, NULL));
+      answer_state(&io, &out, limb - 1, pending);
       pending = -1;
       states++;
     }
@@ -441,9 +461,8 @@ static int controller_lockstep(int limb, const char *command_path) {
 static int trajectory_lockstep(const char *reference_path, const char *pose_path) {
   start("probe_trajectory_lockstep");
   rcl_subscription_t clock = subscribe(clock_ts(), "/clock");
-  rcl_publisher_t ref_pub = advertise(joint_state_ts(), "/limbs/reference");
-  rcl_publisher_t pose_pub = advertise(pose_ts(), "/platform/pose_reference");
-  rcl_serialized_message_t ref = load(reference_path), pose = load(pose_path), in = buffer();
+  trajectory_io_t t = trajectory_io(reference_path, pose_path);
+  rcl_serialized_message_t in = buffer();
   rcl_wait_set_t ws = wait_set(1);
   rcl_subscription_t *waited[] = {&clock};
   long ticks = 0;
@@ -453,12 +472,7 @@ static int trajectory_lockstep(const char *reference_path, const char *pose_path
     if (w != RCL_RET_OK) break;
     rmw_message_info_t info;
     while (rcl_take_serialized_message(&clock, &in, &info, NULL) == RCL_RET_OK) {
-      work(TRAJECTORY);
-      int64_t next = get_stamp(&in) + TICK_NS;
-      put_stamp(&pose, next);
-      put_stamp(&ref, next);
-      CHECK(rcl_publish_serialized_message(&pose_pub, &pose, NULL));
-      CHECK(rcl_publish_serialized_message(&ref_pub, &ref, NULL));
+      publish_references(&t, get_stamp(&in) + TICK_NS);
       ticks++;
     }
   }
@@ -524,18 +538,13 @@ static int bridge_lockstep(double warmup_s, double window_s, const char *state_p
 
 static controller_io_t c_io[N_LIMBS];
 static rcl_subscription_t *c_waited[N_LIMBS];  // the six state subscriptions
-static rcl_publisher_t t_ref_pub, t_pose_pub;
-static rcl_serialized_message_t c_out[N_LIMBS], c_in, t_ref, t_pose;
+static trajectory_io_t t_io;
+static rcl_serialized_message_t c_out[N_LIMBS], c_in;
 static rcl_wait_set_t c_ws;
 static long c_states = 0;
 
 static void serve_composed(int64_t deadline_ns) {
-  work(TRAJECTORY);  // the trajectory's timer, due with the bridge's
-  int64_t stamp = now_ns(CLOCK_REALTIME);
-  put_stamp(&t_pose, stamp);
-  put_stamp(&t_ref, stamp);
-  CHECK(rcl_publish_serialized_message(&t_pose_pub, &t_pose, NULL));
-  CHECK(rcl_publish_serialized_message(&t_ref_pub, &t_ref, NULL));
+  publish_references(&t_io, now_ns(CLOCK_REALTIME));  // its timer, due with the bridge's
   for (;;) {  // the controllers, as a single-threaded executor, until the deadline
     int64_t left = deadline_ns - now_ns(CLOCK_MONOTONIC);
     if (left <= 0 || stop) return;
@@ -545,9 +554,7 @@ static void serve_composed(int64_t deadline_ns) {
       while (rcl_take_serialized_message(&c_io[i].state, &c_in, &info, NULL) == RCL_RET_OK) {
         int64_t state_stamp = get_stamp(&c_in);
         drain(&c_io[i].ref, &c_in);
-        work_of(CONTROLLER, i);
-        put_stamp(&c_out[i], state_stamp);
-        CHECK(rcl_publish_serialized_message(&c_io[i].command, &c_out[i], NULL));
+        answer_state(&c_io[i], &c_out[i], i, state_stamp);
         c_states++;
       }
     }
@@ -572,33 +579,26 @@ static int64_t await_stamp(rcl_subscription_t *sub, int64_t min_stamp) {
 
 static void serve_composed_lockstep(int64_t stamp) {
   await_stamp(&t_clock, stamp);  // the trajectory: /clock k, the references for k + 1
-  work(TRAJECTORY);
-  put_stamp(&t_pose, stamp + TICK_NS);
-  put_stamp(&t_ref, stamp + TICK_NS);
-  CHECK(rcl_publish_serialized_message(&t_pose_pub, &t_pose, NULL));
-  CHECK(rcl_publish_serialized_message(&t_ref_pub, &t_ref, NULL));
+  publish_references(&t_io, stamp + TICK_NS);
   for (int i = 0; i < N_LIMBS; i++) {  // each controller: state k and a reference >= k
     await_stamp(&c_io[i].state, stamp);
     await_stamp(&c_io[i].ref, stamp);
     drain(&c_clock[i], &c_in);
-    work_of(CONTROLLER, i);
-    put_stamp(&c_out[i], stamp);
-    CHECK(rcl_publish_serialized_message(&c_io[i].command, &c_out[i], NULL));
+    answer_state(&c_io[i], &c_out[i], i, stamp);
     c_states++;
   }
 }
 
 static int composed(double rate_hz, double warmup_s, double window_s, const char *dir,
                     int lockstep) {
-  char path[512], name[48];
+  char path[512], name[48], state_path[512], pose_path[512], clock_path[512];
+  snprintf(path, sizeof path, "%s/reference.bin", dir);
+  snprintf(state_path, sizeof state_path, "%s/state.bin", dir);
+  snprintf(pose_path, sizeof pose_path, "%s/pose.bin", dir);
+  snprintf(clock_path, sizeof clock_path, "%s/clock.bin", dir);
   start("probe_trajectory");
   if (lockstep) t_clock = subscribe(clock_ts(), "/clock");
-  t_ref_pub = advertise(joint_state_ts(), "/limbs/reference");
-  t_pose_pub = advertise(pose_ts(), "/platform/pose_reference");
-  snprintf(path, sizeof path, "%s/reference.bin", dir);
-  t_ref = load(path);
-  snprintf(path, sizeof path, "%s/pose.bin", dir);
-  t_pose = load(path);
+  t_io = trajectory_io(path, pose_path);
   for (int i = 0; i < N_LIMBS; i++) {
     snprintf(name, sizeof name, "probe_controller_%d", i + 1);
     start(name);
@@ -611,10 +611,6 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
   c_in = buffer();
   c_ws = wait_set(N_LIMBS);
   one_ws = wait_set(1);
-  char state_path[512], pose_path[512], clock_path[512];
-  snprintf(state_path, sizeof state_path, "%s/state.bin", dir);
-  snprintf(pose_path, sizeof pose_path, "%s/pose.bin", dir);
-  snprintf(clock_path, sizeof clock_path, "%s/clock.bin", dir);
   int rc = lockstep ? bridge_lockstep(warmup_s, window_s, state_path, pose_path, clock_path,
                                       serve_composed_lockstep)
                     : bridge(rate_hz, warmup_s, window_s, state_path, pose_path, serve_composed);
