@@ -55,15 +55,8 @@ def test_the_fast_moves_preset_trades_the_platform_rows_for_fast_limb_moves(para
     1.5 mm limb sigmoid about halves (11.3 -> 5.4 nm), the 50 um platform row loses its 20x
     (1.76 -> 2.41 nm). fine_positioning.yaml, kept for the command lines naming it, is the
     defaults."""
-    from smc_stewart.benchmarks.tracking import (
-        HOLD_BEFORE_S,
-        MOVE_DURATION_S,
-        SETTLE_AFTER_S,
-        platform_move,
-        platform_row,
-    )
+    from smc_stewart.benchmarks.tracking import limb_sigmoid, platform_move, platform_row
     from smc_stewart.core.params import config_dir
-    from smc_stewart.core.simulation import sigmoid_profile, simulate_limb
 
     presets = config_dir() / 'presets'
     base = ['system', 'platform', 'limb']
@@ -73,12 +66,7 @@ def test_the_fast_moves_preset_trades_the_platform_rows_for_fast_limb_moves(para
     assert fast != params
 
     def limb_1p5mm(p):  # the limb_sigmoid_1.5mm row, dual stage
-        total_s = HOLD_BEFORE_S + MOVE_DURATION_S + SETTLE_AFTER_S
-        ref, rate = sigmoid_profile(
-            1.5e-3, MOVE_DURATION_S, 1.0 / p['rate_hz'], start_s=HOLD_BEFORE_S, total_s=total_s
-        )
-        res = simulate_limb(p, 'smc_dob_dual', ref, rate, evaluate_from_s=HOLD_BEFORE_S)
-        return float(res.rms_error_m[0])
+        return float(limb_sigmoid(p, 1.5e-3, 'smc_dob_dual').rms_error_m[0])
 
     def platform_50um(p):
         move = platform_move(p, 50e-6)

@@ -96,21 +96,28 @@ def piezo_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Ro
     return rows
 
 
+LIMB_SCENARIOS = (
+    ('limb_sigmoid_0.5mm', 0.5e-3),
+    ('limb_sigmoid_1mm', 1.0e-3),
+    ('limb_sigmoid_1.5mm', 1.5e-3),
+)
+
+
+def limb_sigmoid(params: Mapping[str, Any], amplitude_m: float, mode: str):
+    """One limb row's simulation: a sigmoid of ``amplitude_m`` in ``mode`` (SimulationResult)."""
+    ref, rate = sigmoid_profile(
+        amplitude_m, MOVE_DURATION_S, _period(params), start_s=HOLD_BEFORE_S,
+        total_s=HOLD_BEFORE_S + MOVE_DURATION_S + SETTLE_AFTER_S,
+    )  # fmt: skip
+    return simulate_limb(params, mode, ref, rate, evaluate_from_s=HOLD_BEFORE_S)
+
+
 def limb_rows(params: Mapping[str, Any], traces: dict | None = None) -> list[Row]:
     """The single-limb sigmoid rows; ``traces`` (optional) receives each row's error."""
-    ts = _period(params)
     rows = []
-    for name, amplitude in (
-        ('limb_sigmoid_0.5mm', 0.5e-3),
-        ('limb_sigmoid_1mm', 1.0e-3),
-        ('limb_sigmoid_1.5mm', 1.5e-3),
-    ):
-        ref, rate = sigmoid_profile(
-            amplitude, MOVE_DURATION_S, ts, start_s=HOLD_BEFORE_S,
-            total_s=HOLD_BEFORE_S + MOVE_DURATION_S + SETTLE_AFTER_S,
-        )  # fmt: skip
+    for name, amplitude in LIMB_SCENARIOS:
         for mode in LIMB_CONTROLLERS:
-            res = simulate_limb(params, mode, ref, rate, evaluate_from_s=HOLD_BEFORE_S)
+            res = limb_sigmoid(params, amplitude, mode)
             rows.append(Row(name, mode, *_metrics(res), 'limb tip'))
             _keep(traces, name, mode, res.time_s, res.error_m[0, res.window], res.window,
                   (HOLD_BEFORE_S, HOLD_BEFORE_S + MOVE_DURATION_S))  # fmt: skip
