@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -62,6 +62,9 @@ from smc_stewart.core.pid import DiscretePid, PidGains
 from smc_stewart.core.piezo import PiezoParams
 from smc_stewart.core.smc import DiscreteSmc, SmcGains
 from smc_stewart.core.trajectory import QuinticProfile
+
+if TYPE_CHECKING:
+    from smc_stewart.core.compiled.limb_law import CompiledLimbController
 
 __all__ = [
     'FEEDFORWARD_SOURCES',
@@ -607,19 +610,26 @@ def make_limb_controller(
     n_limbs: int = 6,
     period_s: float | None = None,
     mode: str = 'smc_dob_dual',
-) -> DualStageController:
+) -> DualStageController | CompiledLimbController:
     """Build a limb controller from flattened parameters.
 
     Parameters
     ----------
     params : mapping
-        ``config/limb.yaml`` (+ ``system.yaml``) flattened.
+        ``config/limb.yaml`` (+ ``system.yaml``) flattened. ``core.implementation``
+        (:func:`~smc_stewart.core.compiled.implementation`) picks the class: ``compiled``
+        (``config/system.yaml``) gives a
+        :class:`~smc_stewart.core.compiled.limb_law.CompiledLimbController` (numba, imported
+        only then), ``reference`` or no such key this module's :class:`DualStageController`;
+        both have the same API and results.
     n_limbs : int
     period_s : float, optional
         Defaults to ``1 / rate_hz``.
     mode : str
         One of :data:`MODES` or an alias in :data:`MODE_ALIASES`.
     """
+    from smc_stewart.core.compiled import implementation
+
     resolved = MODE_ALIASES.get(mode, mode)
     if resolved not in MODES:
         raise ConfigError(
@@ -627,4 +637,9 @@ def make_limb_controller(
         )
     if period_s is None:
         period_s = 1.0 / require_float(params, 'rate_hz', min_value=0.0, min_inclusive=False)
-    return DualStageController(LimbControlConfig.from_params(params), n_limbs, period_s, resolved)
+    cfg = LimbControlConfig.from_params(params)
+    if implementation(params) == 'compiled':
+        from smc_stewart.core.compiled.limb_law import CompiledLimbController
+
+        return CompiledLimbController(cfg, n_limbs, period_s, resolved)
+    return DualStageController(cfg, n_limbs, period_s, resolved)

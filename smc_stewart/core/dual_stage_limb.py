@@ -46,7 +46,7 @@ from smc_stewart.core.params import require_array, require_float, require_int
 from smc_stewart.core.piezo import PiezoParams, PiezoStack, environment_force
 from smc_stewart.core.sensors import LimbSensors, SensorParams
 
-__all__ = ['DualStageLimbPlant']
+__all__ = ['DualStageLimbPlant', 'make_limb_plant']
 
 
 def _scale(
@@ -289,3 +289,25 @@ class DualStageLimbPlant:
     @property
     def hysteresis_voltage_v(self) -> np.ndarray:
         return self._piezo.u_h_v.copy()
+
+
+def make_limb_plant(
+    params: Mapping[str, Any],
+    n_limbs: int = 6,
+    period_s: float | None = None,
+    seed: int = 0,
+):
+    """The plant of ``core.implementation``: :class:`DualStageLimbPlant` or its compiled twin.
+
+    ``compiled`` gives :class:`~smc_stewart.core.compiled.limb_plant.CompiledLimbPlant` (same
+    API and results to round-off, one kernel call a tick), ``reference`` (the default when the
+    key is absent) this module's class; the arguments are those of
+    :meth:`DualStageLimbPlant.from_params`.
+    """
+    from smc_stewart.core.compiled import implementation
+
+    if implementation(params) == 'compiled':
+        from smc_stewart.core.compiled.limb_plant import CompiledLimbPlant
+
+        return CompiledLimbPlant.from_params(params, n_limbs, period_s, seed)
+    return DualStageLimbPlant.from_params(params, n_limbs, period_s, seed)

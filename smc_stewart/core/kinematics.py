@@ -48,6 +48,7 @@ __all__ = [
     'inverse_kinematics_pose',
     'check_reachable',
     'forward_kinematics',
+    'PoseTracker',
 ]
 
 # Newton-Raphson stops when every limb length matches to this (m). Lengths are ~0.3 m, so
@@ -724,3 +725,83 @@ def _rotvec_matrix_single(x: float, y: float, z: float) -> np.ndarray:
             [c * x * z - s * y, c * y * z + s * x, 1 - c * (x * x + y * y)],
         ]
     )
+
+
+class PoseTracker:
+    """Forward kinematics of a stream of length sets, each solve seeded by the last solution.
+
+    The per-tick use of :func:`forward_kinematics` (the bridge's measured and true poses):
+    the first solve starts from home, every later one from the previous solution, which keeps
+    the assembly mode and needs 1-2 Newton updates at 1 kHz. A failed solve raises
+    :class:`ForwardKinematicsError` (or ``ValueError`` for bad lengths) and keeps the last
+    pose, so the next one starts from it again.
+
+    Parameters
+    ----------
+    geometry : PlatformGeometry
+    implementation : str
+        ``'reference'`` (:func:`forward_kinematics`) or ``'compiled'``
+        (:func:`~smc_stewart.core.compiled.kinematics.solve_pose`, the same Newton-Raphson in
+        one kernel call, equal to round-off).
+    tol_m, max_iterations
+        As :func:`forward_kinematics`.
+
+    Attributes
+    ----------
+    pose : Pose
+        The last solution (home before the first).
+    iterations : int
+        Newton-Raphson updates of the last successful solve (0 before the first).
+    residual_m : float
+        Its largest limb length mismatch (m).
+    """
+
+    def __init__(
+        self,
+        geometry: PlatformGeometry,
+        implementation: str = 'reference',
+        tol_m: float = FK_TOLERANCE_M,
+        max_iterations: int = FK_MAX_ITERATIONS,
+    ):
+        from smc_stewart.core.compiled import IMPLEMENTATIONS
+
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(
+                f'implementation = {implementation!r}: must be one of {list(IMPLEMENTATIONS)}'
+            )
+        self.geometry = geometry
+        self.implementation = implementation
+        self.tol_m = tol_m
+        self.max_iterations = max_iterations
+        self._arrays = None
+        if implementation == 'compiled':
+            from smc_stewart.core.compiled import kinematics as compiled
+
+            self._arrays = compiled.fk_arrays(geometry)
+            self._solve_pose = compiled.solve_pose
+            self._one_length_set = compiled.one_length_set
+        self.reset()
+
+    def reset(self, pose: Pose | None = None) -> None:
+        """Seed the next solve with ``pose`` (default home)."""
+        self.pose = Pose.home(self.geometry) if pose is None else pose
+        self.iterations = 0
+        self.residual_m = 0.0
+
+    def update(self, lengths_m) -> Pose:
+        """The pose for limb lengths ``lengths_m`` (6,) (m), seeded by the last one."""
+        if self._arrays is None:
+            fk = forward_kinematics(
+                self.geometry, lengths_m, self.pose, self.tol_m, self.max_iterations
+            )
+            self.pose = fk.pose
+            self.iterations, self.residual_m = fk.iterations, fk.residual_m
+            return self.pose
+        L = self._one_length_set(lengths_m)
+        p = np.array(self.pose.position_m, dtype=np.float64)
+        R = np.array(self.pose.rotation, dtype=np.float64)
+        self.iterations, self.residual_m = self._solve_pose(
+            self._arrays, L, p, R, self.tol_m, self.max_iterations
+        )
+        self.pose = Pose(p, R)
+        return self.pose

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from smc_stewart.core import rotations
+from smc_stewart.core.compiled import IMPLEMENTATIONS, implementation
 from smc_stewart.core.geometry import PlatformGeometry
 from smc_stewart.core.kinematics import Pose, UnreachablePose, check_reachable
 from smc_stewart.core.params import require_float, require_int
@@ -79,6 +80,13 @@ class MotionPlanner:
         A setpoint starting further ahead than this (s) is refused as a clock mix-up.
     path_check_points : int
         Points of a planned move checked for reachability before it is accepted.
+    max_queue : int
+        Setpoints the schedule holds.
+    implementation : str
+        ``'reference'`` (default) or ``'compiled'``: :meth:`step` samples the move and its
+        limb references in one compiled call
+        (:class:`~smc_stewart.core.compiled.kinematics.PlannerKernels`, equal to the
+        reference to round-off); planning and the path checks are the reference's either way.
     """
 
     def __init__(
@@ -88,6 +96,7 @@ class MotionPlanner:
         max_schedule_ahead_s: float = 3600.0,
         path_check_points: int = 65,
         max_queue: int = 256,
+        implementation: str = 'reference',
     ) -> None:
         self.geometry = geometry
         self.limits = limits
@@ -103,6 +112,16 @@ class MotionPlanner:
         self.accepted = 0
         self.rejected = 0
         self.last_rejection = ''
+        if implementation not in IMPLEMENTATIONS:
+            raise ValueError(
+                f'implementation = {implementation!r}: must be one of {list(IMPLEMENTATIONS)}'
+            )
+        self.implementation = implementation
+        self._kernels = None
+        if implementation == 'compiled':
+            from smc_stewart.core.compiled.kinematics import PlannerKernels
+
+            self._kernels = PlannerKernels(geometry)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> MotionPlanner:
@@ -116,6 +135,7 @@ class MotionPlanner:
                 params, 'setpoints.path_check_points', 65, min_value=2, max_value=100000
             ),
             max_queue=require_int(params, 'setpoints.max_queue', 256, min_value=1),
+            implementation=implementation(params),
         )
 
     # ---- setpoints ------------------------------------------------------------------------
@@ -235,12 +255,23 @@ class MotionPlanner:
                 self.last_rejection = exc.reason
                 verdicts.append((sp, exc.reason))
         self.now_s = t_s
+        if self._kernels is not None:
+            return self._compiled_reference(t_s), verdicts
         if self._traj is None:
             sample = _rest_sample(self._hold, t_s)
         else:
             sample = self._traj.sample(t_s - self._traj_start_s)
         elongations, rates = limb_references(self.geometry, sample, check=False)
         return Reference(t_s, sample, elongations, rates), verdicts
+
+    def _compiled_reference(self, t_s: float) -> Reference:
+        """The reference of :meth:`step` at ``t_s`` through the compiled kernels."""
+        if self._traj is None:
+            sample = _rest_sample(self._hold, t_s)
+            elongations, rates = self._kernels.rest(self._hold)
+        else:
+            sample, elongations, rates = self._kernels.sample(self._traj, t_s - self._traj_start_s)
+        return Reference(t_s, sample, elongations, rates)
 
 
 def _rest_sample(pose: Pose, t_s: float) -> TrajectorySample:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
+from smc_stewart.core.dual_stage_limb import make_limb_plant
 from smc_stewart.core.geometry import PlatformGeometry
 from smc_stewart.core.params import require_float, require_int
 from smc_stewart.hardware.backend import Backend
@@ -34,7 +34,7 @@ class SimBackend(Backend):
         self.geometry = geometry
         seed = require_int(params, 'sim.seed', 0, min_value=0)
         self.payload_kg = require_float(params, 'sim.payload_kg', 0.0, min_value=0.0)
-        self.plant = DualStageLimbPlant.from_params(params, n_limbs=self.n_limbs, seed=seed)
+        self.plant = make_limb_plant(params, n_limbs=self.n_limbs, seed=seed)
         self._current_a = np.zeros(self.n_limbs)
         self._voltage_v = np.zeros(self.n_limbs)
         self._external_n = np.zeros(self.n_limbs)

@@ -32,7 +32,7 @@ __all__ = ['IMPLEMENTATIONS', 'implementation', 'kernel', 'warm_up']
 
 IMPLEMENTATIONS = ('compiled', 'reference')
 # Modules of this package whose ``warm_up()`` compiles their kernels.
-KERNEL_MODULES: tuple[str, ...] = ()
+KERNEL_MODULES: tuple[str, ...] = ('limb_plant', 'kinematics', 'limb_law')
 
 
 def kernel(func=None, **options):
@@ -57,12 +57,19 @@ def implementation(params: Mapping[str, Any]) -> str:
     return require_str(params, 'core.implementation', 'reference', choices=IMPLEMENTATIONS)
 
 
-def warm_up() -> float:
-    """Compile (or load from the on-disk cache) every kernel; the seconds it took."""
+def warm_up(only_loaded: bool = False) -> float:
+    """Compile (or load from the on-disk cache) every kernel; the seconds it took.
+
+    ``only_loaded``: only the kernel modules some object of this process already imported
+    (a node process whose parameters chose the reference core then never loads numba).
+    """
+    import sys
     import time
 
     start = time.perf_counter()
     for name in KERNEL_MODULES:
-        module = importlib.import_module(f'{__name__}.{name}')
-        module.warm_up()
+        module_name = f'{__name__}.{name}'
+        if only_loaded and module_name not in sys.modules:
+            continue
+        importlib.import_module(module_name).warm_up()
     return time.perf_counter() - start
