@@ -7,6 +7,7 @@ import json
 import math
 
 import pytest
+import yaml
 
 from smc_stewart.commands.design import run as design_run
 from smc_stewart.core.ball_screw import BallScrewParams
@@ -73,6 +74,15 @@ def test_gains_for_1khz_are_refused_at_100hz_naming_the_loop(params):
         check_stable(params, 100.0)
 
 
+def test_the_refusal_says_how_to_synthesize_gains_for_that_rate(params):
+    with pytest.raises(UnstableGains) as info:
+        check_stable(params, 250.0)
+    message = str(info.value)
+    assert 'unstable at rate_hz = 250: loop(s) ' in message
+    assert '`smc-stewart design --rate 250 --synthesize --out FILE`' in message
+    assert '`--params FILE`' in message
+
+
 def test_thesis_10khz_gains_are_unstable_at_1khz(params):
     # C = 800, D = 2000, K = 25 (thesis Sec. 4.3), K read as K~ of (2.14): K = K~ m_N / K_N
     screw = BallScrewParams.from_params(params)
@@ -90,7 +100,7 @@ def test_non_positive_rate_is_refused(params):
 
 
 def _args(**kw):
-    base = {'rate': None, 'params': [], 'json': True}
+    base = {'rate': None, 'params': [], 'json': True, 'synthesize': False, 'out': None}
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -114,3 +124,61 @@ def test_design_verb_exits_2_on_bad_params(tmp_path, capsys):
     bad.write_text('/**:\n  ros__parameters:\n    control:\n      macro:\n        gain_k: -1.0\n')
     assert design_run(_args(params=[str(bad)])) == 2
     assert 'control.macro.gain_k' in capsys.readouterr().err
+
+
+def test_synthesize_writes_a_parameter_file_that_loads_and_is_accepted(tmp_path, capsys):
+    out = tmp_path / 'gains_250hz.yaml'
+    code = design_run(_args(rate=250.0, synthesize=True, out=str(out)))
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0
+    # the design contract plus the file written
+    assert set(doc) == {'rate_hz', 'loops', 'synthesized'}
+    assert doc['synthesized'] == str(out) and doc['rate_hz'] == 250.0
+    assert set(doc['loops']) >= LOOPS and all(loop['stable'] for loop in doc['loops'].values())
+    text = out.read_text()
+    assert text.startswith('# Gains for rate_hz = 250 ')
+    assert f'`smc-stewart design --rate 250 --synthesize --out {out}`' in text
+    assert '/**:\n  ros__parameters:\n    rate_hz: 250.0\n' in text
+    params = load_params(('system', 'limb'), [out])
+    assert params['rate_hz'] == 250.0
+    assert check_stable(params, params['rate_hz']).stable
+    # the default gains are refused at 250 Hz, the written ones are not
+    with pytest.raises(UnstableGains):
+        check_stable(load_params(('system', 'limb')), 250.0)
+
+
+def test_synthesize_report_is_what_design_params_file_reports(tmp_path, capsys):
+    out = tmp_path / 'gains.yaml'
+    assert design_run(_args(rate=500.0, synthesize=True, out=str(out))) == 0
+    synthesized = json.loads(capsys.readouterr().out)
+    assert design_run(_args(params=[str(out)])) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert synthesized['loops'] == again['loops'] and again['rate_hz'] == 500.0
+
+
+def test_synthesize_without_out_prints_only_the_file_on_stdout(capsys):
+    code = design_run(_args(rate=2000.0, synthesize=True, json=False))
+    captured = capsys.readouterr()
+    assert code == 0
+    doc = yaml.safe_load(captured.out)
+    assert doc['/**']['ros__parameters']['rate_hz'] == 2000.0
+    assert 'all loops stable' in captured.err and 'written to stdout' in captured.err
+
+
+def test_synthesize_takes_the_rate_of_the_parameters_by_default(tmp_path, capsys):
+    rate = tmp_path / 'rate.yaml'
+    rate.write_text('/**:\n  ros__parameters:\n    rate_hz: 400.0\n')
+    out = tmp_path / 'gains.yaml'
+    assert design_run(_args(params=[str(rate)], synthesize=True, out=str(out))) == 0
+    assert json.loads(capsys.readouterr().out)['rate_hz'] == 400.0
+    assert f'--params {rate} --out {out}' in out.read_text()
+
+
+def test_synthesize_refuses_a_bad_rate_and_out_needs_synthesize(tmp_path, capsys):
+    out = tmp_path / 'gains.yaml'
+    assert design_run(_args(rate=0.0, synthesize=True, out=str(out))) == 2
+    assert 'rate_hz' in capsys.readouterr().err and not out.exists()
+    assert design_run(_args(out=str(out))) == 2
+    assert '--out needs --synthesize' in capsys.readouterr().err
+    assert design_run(_args(synthesize=True, out=str(tmp_path / 'no' / 'such' / 'dir.yaml'))) == 2
+    assert 'cannot write' in capsys.readouterr().err

@@ -25,6 +25,9 @@ and the perturbed cases. For each: ``stable`` (every closed-loop pole strictly i
 unit circle), ``poles`` (``[re, im]`` pairs of the discrete closed-loop poles),
 ``gain_margin_db`` and ``phase_margin_deg`` (python-control ``stability_margins`` of ``L``;
 ``None`` where not defined, e.g. no phase crossover).
+
+Gains for another rate: :mod:`smc_stewart.core.gain_synthesis` (``smc-stewart design --rate HZ
+--synthesize``), checked by :func:`analyse`.
 """
 
 from __future__ import annotations
@@ -51,7 +54,8 @@ MARGIN_GRID_POINTS = 4000
 
 
 class UnstableGains(ConfigError):  # noqa: N818 - name fixed by the interface contract
-    """The configured gains give an unstable loop at the requested rate (names the loop)."""
+    """The configured gains give an unstable loop at the requested rate (names the loop and
+    the command that synthesizes gains for that rate)."""
 
 
 @dataclass
@@ -318,7 +322,11 @@ def analyse(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
 
 
 def check_stable(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
-    """:func:`analyse` and raise :class:`UnstableGains` naming every unstable loop."""
+    """:func:`analyse` and raise :class:`UnstableGains` naming every unstable loop.
+
+    The message also says how to get gains for ``rate_hz``: ``smc-stewart design --rate R
+    --synthesize --out FILE`` (:mod:`smc_stewart.core.gain_synthesis`), then ``--params FILE``.
+    """
     report = analyse(params, rate_hz)
     bad = [name for name, loop in report.loops.items() if not loop.stable]
     if bad:
@@ -326,7 +334,8 @@ def check_stable(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
         detail = ', '.join(f'{name} (largest |pole| {worst[name]:.4f})' for name in bad)
         raise UnstableGains(
             f'configured gains are unstable at rate_hz = {rate_hz:g}: loop(s) {detail}; '
-            "redesign the 'control.*' gains for this rate (`smc-stewart design --rate R "
-            '--params FILE` checks them; config/presets/rate_2000hz.yaml is a 2 kHz design)'
+            f"design the 'control.*' gains for this rate: `smc-stewart design --rate {rate_hz:g} "
+            '--synthesize --out FILE` writes them (core/gain_synthesis.py) and checks them, '
+            'then run with `--params FILE` (config/presets/rate_2000hz.yaml is the 2 kHz one)'
         )
     return report
