@@ -1,13 +1,14 @@
 """The real core's per-tick computation for the composed C probe (``probe composed-core``).
 
 Called by ``probe.c`` (embedded Python) in the places the graph's nodes compute: the bridge
-(the six simulated limbs' step, their read-out and the forward kinematics of the measured
-pose, smc_stewart.nodes.bridge), the trajectory (the planner's tick with its inverse
-kinematics, smc_stewart.nodes.trajectory) and each limb controller (one step of its
-dual-stage law, smc_stewart.nodes.limb_controller), with the nodes' default parameters and
-core objects. The data passes between them here, in Python, while the probes' DDS messages
-carry templates: the costs and where they fall in the tick are the graph's, the message
-encoding and decoding are left to the (compiled) shell. Measurement only.
+(its tick, core.plant_loop.PlantLoop over the simulated limbs, with the forward kinematics of
+the measured pose, as smc_stewart.nodes.bridge runs it), the trajectory (the planner's tick
+with its inverse kinematics, smc_stewart.nodes.trajectory) and each limb controller (its
+per-sample policy and law, core.limb_loop.LimbLoop, as smc_stewart.nodes.limb_controller),
+with the nodes' default parameters and core objects. The data passes between them here, in
+Python, while the probes' DDS messages carry templates: the costs and where they fall in the
+tick are the graph's, the message encoding and decoding are left to the (compiled) shell.
+Measurement only.
 
 ``SMC_PROBE_PARAMS``: parameter files on top of the nodes' defaults (``os.pathsep``-separated;
 e.g. ``config/presets/rate_2000hz.yaml``, whose gains the 2 kHz loop needs).
@@ -22,11 +23,14 @@ import os
 
 import numpy as np
 
+from smc_stewart.core import compiled
 from smc_stewart.core.dual_stage import make_limb_controller
 from smc_stewart.core.geometry import PlatformGeometry
-from smc_stewart.core.kinematics import forward_kinematics
+from smc_stewart.core.kinematics import PoseTracker
+from smc_stewart.core.limb_loop import LimbLoop, LimbLoopSettings
 from smc_stewart.core.motion_planner import MotionPlanner
 from smc_stewart.core.params import load_params
+from smc_stewart.core.plant_loop import PlantLoop
 from smc_stewart.hardware.sim import SimBackend
 from smc_stewart.nodes import bridge as bridge_node
 from smc_stewart.nodes import limb_controller as controller_node
@@ -44,62 +48,83 @@ class _Graph:
 
         bridge = params(bridge_node.DEFAULT_FILES, 'bridge')
         self.geometry = PlatformGeometry.from_params(bridge)
-        self.backend = SimBackend(bridge, self.geometry)
-        self.pose = None
-        self.macro, self.tip = self.backend.read()
-        self.current_a = np.array(self.backend.applied_current_a, dtype=float)
-        self.voltage_v = np.array(self.backend.applied_voltage_v, dtype=float)
+        implementation = compiled.implementation(bridge)
+        # The bridge's tick, as the node runs it (core.plant_loop): advance, sample, apply.
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.plant = PlantLoop(
+            SimBackend(bridge, self.geometry),
+            stale_limit_periods=2**62,  # the probe measures cost, never holds
+            period_ns=self.period_ns,
+            pose_tracker=PoseTracker(self.geometry, implementation),
+        )
+        self.macro, self.tip = np.zeros(N_LIMBS), np.zeros(N_LIMBS)
+        self.bridge()
         trajectory = params(trajectory_node.DEFAULT_FILES, 'trajectory')
         self.planner = MotionPlanner.from_params(trajectory)
         self.period_s = 1.0 / rate_hz
-        self.t_s = 0.0
         self.reference = self.planner.step(0.0)[0]
         controller = params(controller_node.DEFAULT_FILES, 'limb_controller_1')
         self.vectorised = os.environ.get('SMC_PROBE_VECTORISED') == '1'
-        # One law for the six limbs, or one per limb (as the controller nodes); each starts as
-        # a controller node does at its first sample, from what acts and what is measured.
-        per_limb = [slice(i, i + 1) for i in range(N_LIMBS)]
-        groups = [slice(0, N_LIMBS)] if self.vectorised else per_limb
-        self.laws = []
-        for limbs in groups:
-            law = make_limb_controller(
-                controller, n_limbs=limbs.stop - limbs.start, period_s=self.period_s
+        # One law for the six limbs, or one per limb in the controller node's per-sample
+        # policy (core.limb_loop): it restarts at its first sample from what acts and what is
+        # measured, as the node does.
+        settings = LimbLoopSettings.from_params({**controller, 'rate_hz': float(rate_hz)})
+        if self.vectorised:
+            self.law = make_limb_controller(controller, n_limbs=N_LIMBS, period_s=self.period_s)
+            backend = self.plant.backend
+            self.law.reset(
+                current_a=backend.applied_current_a,
+                voltage_v=backend.applied_voltage_v,
+                macro_position_m=self.macro,
+                tip_position_m=self.tip,
             )
-            law.reset(
-                current_a=self.current_a[limbs],
-                voltage_v=self.voltage_v[limbs],
-                macro_position_m=self.macro[limbs],
-                tip_position_m=self.tip[limbs],
-            )
-            self.laws.append((limbs, law))
+        else:
+            self.loops = [
+                LimbLoop(
+                    make_limb_controller(controller, n_limbs=1, period_s=self.period_s),
+                    settings,
+                    lockstep=True,
+                )
+                for _ in range(N_LIMBS)
+            ]
 
     def bridge(self) -> None:
-        # As BridgeNode._advance_tick: the period ends under the outputs applied at the last
-        # tick, then the commands computed since (from the last state) are applied: one
-        # period of transport delay, as the laws assume.
-        self.backend.advance()
-        self.macro, self.tip = self.backend.read()
-        self.backend.apply(self.current_a, self.voltage_v)
-        g = self.geometry
-        self.pose = forward_kinematics(g, g.home_lengths_m + self.tip, seed=self.pose).pose
+        loop = self.plant
+        k = loop.advance()
+        self.stamp_ns = k * self.period_ns
+        self.macro, self.tip = loop.sample(self.stamp_ns)
+        loop.apply()
+        loop.measured_pose(self.tip)
 
     def trajectory(self) -> None:
-        self.t_s += self.period_s
-        self.reference = self.planner.step(self.t_s)[0]
+        self.reference = self.planner.step(self.stamp_ns / 1e9)[0]
 
     def controller(self, index: int) -> None:
-        """Controller ``index``'s step: its limb's law, or (vectorised) all six at the first."""
-        if self.vectorised and index:
-            return
-        limbs, law = self.laws[index]
+        """Controller ``index``'s step: its limb's loop, or (vectorised) all six at the first."""
         ref = self.reference
-        current, voltage = law.step(
-            ref.elongations_m[limbs],
-            ref.elongation_rates_m_s[limbs],
-            self.macro[limbs],
-            self.tip[limbs],
+        backend = self.plant.backend
+        if self.vectorised:
+            if index:
+                return
+            current, voltage = self.law.step(
+                ref.elongations_m, ref.elongation_rates_m_s, self.macro, self.tip
+            )
+            self.plant.command_all(self.plant.tick, current, voltage)
+            return
+        loop = self.loops[index]
+        loop.on_reference(
+            self.stamp_ns, ref.elongations_m[index], ref.elongation_rates_m_s[index], 0
         )
-        self.current_a[limbs], self.voltage_v[limbs] = current, voltage
+        command = loop.on_sample(
+            self.stamp_ns,
+            self.macro[index],
+            self.tip[index],
+            backend.applied_current_a[index],
+            backend.applied_voltage_v[index],
+            0,
+        )
+        if command is not None:
+            self.plant.command(index, command.stamp_ns, command.current_a, command.voltage_v)
 
 
 _graph: _Graph | None = None

@@ -1,13 +1,20 @@
-"""Loop-period and latency statistics over a sliding window (for diagnostics and benchmarks).
+"""Loop-period and latency statistics over a sliding window (for diagnostics and benchmarks),
+and the overload verdict of a real-time loop.
 
 A fixed-size ring buffer, so the cost and the memory are constant however long a node runs.
 """
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-__all__ = ['SampleWindow', 'PeriodMonitor']
+__all__ = ['OVERLOAD_ON_TIME_RATIO', 'OverloadMonitor', 'PeriodMonitor', 'SampleWindow']
+
+# A real-time loop whose ticks had every command on time less often than this over a whole
+# window (one second) cannot hold its rate: the watchdog will trip.
+OVERLOAD_ON_TIME_RATIO = 0.99
 
 
 class SampleWindow:
@@ -78,4 +85,76 @@ class PeriodMonitor:
             else float('nan'),
             'missed_ticks': float(self.missed_ticks),
             'ticks': float(self.periods_s.count + (1 if self._last_s is not None else 0)),
+        }
+
+
+class OverloadMonitor:
+    """Judges, once per window of ticks (one second), whether a real-time loop holds its rate.
+
+    Fed every tick with whether the commands of the previous sample all came in time and how
+    many periods were missed (timer late by whole periods). When the on-time share of a window
+    (missed periods counting as late) falls below :data:`OVERLOAD_ON_TIME_RATIO`, :meth:`tick`
+    returns one ERROR sentence naming the measured ratio and this process's CPU per tick; it
+    says so again only after a window that held. The process CPU comes from
+    ``time.process_time()`` (every thread of the process).
+
+    Parameters
+    ----------
+    rate_hz : float
+    window_ticks : int, optional
+        Ticks per verdict (default: one second of them).
+    """
+
+    def __init__(self, rate_hz: float, window_ticks: int | None = None) -> None:
+        self.rate_hz = float(rate_hz)
+        self.window_ticks = int(window_ticks or max(1, round(rate_hz)))
+        self._on_time = 0
+        self._ticks = 0
+        self._cpu_start_s = 0.0
+        self._wall_start_s = 0.0
+        self._reported = False
+        self.overloaded_windows = 0
+        self.last_on_time_ratio = float('nan')
+        self.last_cpu_per_tick_us = float('nan')
+
+    def tick(self, on_time: bool, missed_periods: int = 0) -> str:
+        """Account one tick; the ERROR sentence when a window ends overloaded, else ''."""
+        if not self._wall_start_s:  # the first window starts at the first tick fed
+            self._cpu_start_s, self._wall_start_s = time.process_time(), time.monotonic()
+        self._ticks += 1 + missed_periods
+        self._on_time += bool(on_time)
+        if self._ticks < self.window_ticks:
+            return ''
+        cpu_s = time.process_time()
+        wall_s = time.monotonic()
+        ratio = self._on_time / self._ticks
+        cpu_per_tick = (cpu_s - self._cpu_start_s) / self._ticks
+        cpu_share = (cpu_s - self._cpu_start_s) / max(wall_s - self._wall_start_s, 1e-9)
+        self.last_on_time_ratio = ratio
+        self.last_cpu_per_tick_us = cpu_per_tick * 1e6
+        self._on_time = self._ticks = 0
+        self._cpu_start_s, self._wall_start_s = cpu_s, wall_s
+        if ratio >= OVERLOAD_ON_TIME_RATIO:
+            self._reported = False
+            return ''
+        self.overloaded_windows += 1
+        if self._reported:
+            return ''
+        self._reported = True
+        return (
+            f'the loop cannot hold {self.rate_hz:g} Hz here: only {ratio:.3f} of the last '
+            f'{self.window_ticks} ticks had every command on time (needed: '
+            f'{OVERLOAD_ON_TIME_RATIO:g}); this process used {cpu_per_tick * 1e6:.0f} us of CPU '
+            f'per {1e6 / self.rate_hz:.0f} us period ({cpu_share:.2f} of a core). Lower rate_hz '
+            '(`smc-stewart bench rate --sweep` finds the rate that holds; '
+            '`smc-stewart design --rate HZ --synthesize` gives its gains) or compose the graph '
+            'in one process (`smc-stewart launch`)'
+        )
+
+    def summary(self) -> dict[str, float]:
+        """For ``/diagnostics``: the last window's on-time ratio and CPU per tick."""
+        return {
+            'window_on_time_ratio': self.last_on_time_ratio,
+            'cpu_per_tick_us': self.last_cpu_per_tick_us,
+            'overloaded_windows': float(self.overloaded_windows),
         }

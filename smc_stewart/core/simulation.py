@@ -1,11 +1,14 @@
 """Core-only closed-loop simulation of limb controllers and plants, with the transport delay.
 
-Timing per tick ``k`` (as in the ROS graph, ``control.transport_delay_samples = d``):
+The plant side ticks as the bridge node does, through the same object
+(:class:`~smc_stewart.core.plant_loop.PlantLoop`: advance, sample, apply), and the controller
+steps in between, as the limb controllers do. Timing per tick ``k``
+(``control.transport_delay_samples = d``; the ROS graph has ``d = 1``):
 
-1. the sensors are read: ``y(k) = plant.measure()``;
+1. the period since ``k - 1`` passes and the sensors are read: ``y(k)``;
 2. the controller computes ``u(k)`` from ``r(k)`` and ``y(k)``;
-3. the plant advances one period with ``u(k - d)`` held (the command computed ``d`` ticks
-   ago; zero before the first one arrives).
+3. the plant holds ``u(k - d)`` over the coming period (the command computed ``d`` ticks
+   ago; before the first one arrives, the safe hold: no current, the piezo at 0 V).
 
 Metrics use the true tip position (not the measurement): ``error = r - q2``.
 """
@@ -19,8 +22,9 @@ from typing import Any
 import numpy as np
 
 from smc_stewart.core.dual_stage import PiezoController, make_limb_controller
-from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
+from smc_stewart.core.dual_stage_limb import DualStageLimbPlant, make_limb_plant
 from smc_stewart.core.params import require_float, require_int
+from smc_stewart.core.plant_loop import PlantLoop
 from smc_stewart.core.trajectory import SigmoidProfile
 
 __all__ = ['SimulationResult', 'sigmoid_profile', 'simulate', 'simulate_limb']
@@ -81,6 +85,44 @@ def sigmoid_profile(
     return amp * s[None, :], amp * ds[None, :] / duration_s
 
 
+class _PlantSide:
+    """A bare plant behind the back-end interface :class:`PlantLoop` ticks (what
+    ``hardware.sim.SimBackend`` is for the bridge, without its payload statics)."""
+
+    def __init__(self, plant, force_rows: np.ndarray | None) -> None:
+        self.plant = plant
+        self.n_limbs = plant.n
+        self._force_rows = force_rows
+        self._tick = 0
+        self.applied_current_a = np.zeros(plant.n)
+        self.applied_voltage_v = plant.applied_voltage_v
+
+    def advance(self) -> None:
+        force = None if self._force_rows is None else self._force_rows[self._tick]
+        self.plant.step(self.applied_current_a, self.applied_voltage_v, force)
+        self._tick += 1
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.plant.measure()
+
+    def apply(self, current_a: np.ndarray, voltage_v: np.ndarray) -> None:
+        self.applied_current_a = np.array(current_a, dtype=float)
+        self.applied_voltage_v = np.array(voltage_v, dtype=float)
+
+    def hold(self) -> None:
+        self.apply(np.zeros(self.n_limbs), self.applied_voltage_v)
+
+    def check_faults(self) -> str:
+        return ''
+
+    def true_tip_position_m(self) -> np.ndarray:
+        return self.plant.tip_position_m
+
+
+# The simulation's commands are never late: a watchdog limit no run reaches.
+_NEVER_STALE_PERIODS = 2**62
+
+
 def simulate(
     plant: DualStageLimbPlant,
     controller,
@@ -121,24 +163,31 @@ def simulate(
     rows = {k: np.empty((steps, n)) for k in ('tip', 'macro', 'piezo', 'current', 'voltage')}
     tip_rows, macro_rows, piezo_rows = rows['tip'], rows['macro'], rows['piezo']
     current_rows, voltage_rows = rows['current'], rows['voltage']
-    # Commands in flight: slot k % delay holds the one issued at tick k - delay.
-    pending_i = [np.zeros(n)] * delay_samples
-    pending_v = [plant.applied_voltage_v] * delay_samples
+    side = _PlantSide(plant, force_rows)
+    loop = PlantLoop(side, _NEVER_STALE_PERIODS, period_ns=1, delay_samples=min(delay_samples, 1))
+    # Beyond the loop's own period of delay: the commands wait here d - 1 more ticks.
+    in_flight: list[tuple[np.ndarray, np.ndarray]] = []
     for k in range(steps):
+        loop.advance()
         macro_rows[k] = plant.macro_position_m
         piezo_rows[k] = plant.piezo_extension_m
         np.add(macro_rows[k], piezo_rows[k], out=tip_rows[k])  # = plant.tip_position_m
-        qm, tip = plant.measure()
-        i_cmd, v_cmd = controller.step(ref_rows[k], rate_rows[k], qm, tip)
+        qm, tip = loop.sample(k)
         if delay_samples:
-            slot = k % delay_samples
-            i_app, v_app = pending_i[slot], pending_v[slot]
-            pending_i[slot], pending_v[slot] = i_cmd, v_cmd
-        else:
-            i_app, v_app = i_cmd, v_cmd
-        current_rows[k] = i_app
-        voltage_rows[k] = v_app
-        plant.step(i_app, v_app, None if force_rows is None else force_rows[k])
+            loop.apply()  # the command of tick k - d, or the hold before the first
+        i_cmd, v_cmd = controller.step(ref_rows[k], rate_rows[k], qm, tip)
+        if delay_samples > 1:
+            in_flight.append((i_cmd, v_cmd))
+            if len(in_flight) < delay_samples:
+                i_cmd = None
+            else:
+                i_cmd, v_cmd = in_flight.pop(0)
+        if i_cmd is not None:
+            loop.command_all(k, i_cmd, v_cmd)
+        if not delay_samples:
+            loop.apply()
+        current_rows[k] = side.applied_current_a
+        voltage_rows[k] = side.applied_voltage_v
     out = {k: np.ascontiguousarray(v.T) for k, v in rows.items()}
     time_s = np.arange(steps) * period_s
     error = reference_m - out['tip']
@@ -179,9 +228,7 @@ def simulate_limb(
     """
     n = reference_m.shape[0]
     period_s = 1.0 / require_float(params, 'rate_hz', min_value=0.0, min_inclusive=False)
-    plant = DualStageLimbPlant.from_params(
-        params if plant_params is None else plant_params, n, period_s, seed
-    )
+    plant = make_limb_plant(params if plant_params is None else plant_params, n, period_s, seed)
     if mode == 'piezo':
         from smc_stewart.core.dual_stage import LimbControlConfig
 

@@ -11,8 +11,6 @@ States: ``waiting`` (no motion until every limb sent a first command), ``running
 
 from __future__ import annotations
 
-import numpy as np
-
 __all__ = ['CommandWatchdog', 'WatchdogState']
 
 
@@ -40,7 +38,8 @@ class CommandWatchdog:
             raise ValueError(f'stale_limit_ticks must be >= 1, got {stale_limit_ticks}')
         self.n_limbs = n_limbs
         self.stale_limit_ticks = stale_limit_ticks
-        self.last_command_tick = np.full(n_limbs, -1, dtype=np.int64)
+        # Plain lists: six limbs every tick, where numpy's per-call cost would dominate.
+        self.last_command_tick: list[int] = [-1] * n_limbs
         self.state = WatchdogState.WAITING
         self.reason = 'waiting for a first command from every limb'
         self.hold_count = 0
@@ -50,25 +49,29 @@ class CommandWatchdog:
         if tick > self.last_command_tick[limb_index]:
             self.last_command_tick[limb_index] = tick
 
-    def age_ticks(self, tick: int) -> np.ndarray:
+    def age_ticks(self, tick: int) -> list[int]:
         """Age of each limb's newest command at ``tick`` (a limb never heard from: ``tick+1``)."""
-        return np.where(self.last_command_tick < 0, tick + 1, tick - self.last_command_tick)
+        return [tick + 1 if last < 0 else tick - last for last in self.last_command_tick]
 
     def stale_limbs(self, tick: int) -> list[int]:
         """1-based numbers of the limbs whose command is stale at ``tick``."""
-        return [int(i) + 1 for i in np.flatnonzero(self.age_ticks(tick) > self.stale_limit_ticks)]
+        oldest_fresh = tick - self.stale_limit_ticks  # a command of this tick or later is fresh
+        if min(self.last_command_tick) >= oldest_fresh:
+            return []  # the per-tick case: nobody stale
+        limit = self.stale_limit_ticks
+        return [i + 1 for i, age in enumerate(self.age_ticks(tick)) if age > limit]
 
     def update(self, tick: int) -> str:
         """Advance the state machine at ``tick`` and return the state."""
         if self.state == WatchdogState.WAITING:
-            if np.all(self.last_command_tick >= 0) and not self.stale_limbs(tick):
+            if min(self.last_command_tick) >= 0 and not self.stale_limbs(tick):
                 self.state = WatchdogState.RUNNING
                 self.reason = ''
         elif self.state == WatchdogState.RUNNING:
             stale = self.stale_limbs(tick)
             if stale:
                 ages = self.age_ticks(tick)
-                detail = ', '.join(f'limb {i} ({int(ages[i - 1])} periods)' for i in stale)
+                detail = ', '.join(f'limb {i} ({ages[i - 1]} periods)' for i in stale)
                 self.state = WatchdogState.HOLDING
                 self.reason = (
                     f'command stale beyond {self.stale_limit_ticks} periods: {detail}; '
