@@ -38,6 +38,8 @@ setup(
             'trajectory = smc_stewart.nodes.trajectory:main',
             'limb_controller = smc_stewart.nodes.limb_controller:main',
             'bridge = smc_stewart.nodes.bridge:main',
+            # The whole graph in one process with intra-process delivery (real time).
+            'composed = smc_stewart.nodes.composed:main',
             'recorder = smc_stewart.nodes.recorder:main',
             'player = smc_stewart.nodes.player:main',
             'send_pose = smc_stewart.nodes.send_pose:main',

@@ -21,6 +21,9 @@
       # The demo uses it so every run records exactly the same ticks.
       end_s: 0.0
     diagnostics_period_s: 1.0         # /diagnostics publishing period (s, wall clock)
+    # Periods over which /diagnostics reports the period jitter and command latency
+    # percentiles (the last this many ticks; `bench rate` sets it to its window).
+    timing_window_periods: 4096
     markers_period_s: 0.05            # /platform/markers period (s); 0 disables
     sim:
       seed: 0                         # seed of the simulated sensor noise

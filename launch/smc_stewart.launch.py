@@ -1,11 +1,13 @@
-"""ros2 launch smc_stewart smc_stewart.launch.py [use_sim_time:=true] [backend:=sim|canopen]
-[mode:=dual_stage] [params_file:=FILE]
+"""ros2 launch smc_stewart smc_stewart.launch.py [composed:=true|false] [use_sim_time:=true]
+[backend:=sim|canopen] [mode:=dual_stage] [params_file:=FILE]
 
-The whole graph as separate processes, as ``smc-stewart launch`` starts it: bridge,
-trajectory and six limb controllers. ``use_sim_time:=true`` is the lockstep mode (the bridge
-owns /clock). For all nodes in one process use ``smc-stewart launch --composed`` (rclpy nodes
-cannot be loaded into a C++ component container). On shutdown, launch signals every process
-at once; the bridge holds all limbs in its shutdown path before it exits.
+The whole graph as ``smc-stewart launch`` starts it: bridge, trajectory and six limb
+controllers, by default in one process with intra-process delivery (the ``composed``
+executable: rclpy nodes cannot be loaded into a C++ component container, so the package has
+its own container), ``composed:=false`` one process per node (at the rate separate processes
+hold, ``config/presets/separate_processes.yaml``). ``use_sim_time:=true`` is the lockstep mode
+(the bridge owns /clock). On shutdown, launch signals every process at once; the bridge holds
+all limbs in its shutdown path before it exits.
 """
 
 from launch import LaunchDescription
@@ -27,28 +29,43 @@ def generate_launch_description():
     def params(extra):
         return [extra, {'use_sim_time': use_sim_time}]
 
-    def node(executable, name, extra):
-        # Two variants, with and without the user's parameter file, selected by a condition.
+    composed = LaunchConfiguration('composed')
+
+    def node(executable, name, extra, deployment):
+        # Two variants, with and without the user's parameter file, selected by a condition;
+        # each only in its deployment (composed or separate).
+        def when(has):
+            deployed = 'in' if deployment == 'composed' else 'not in'
+            return IfCondition(
+                PythonExpression(
+                    ["'", composed, f"'.lower() {deployed} ('true', '1') and ",
+                     '' if has else 'not ', has_params]
+                )
+            )  # fmt: skip
+
+        kwargs = {} if name is None else {'name': name}
         return [
             Node(
                 package='smc_stewart',
                 executable=executable,
-                name=name,
                 output='screen',
                 parameters=[params_file, *params(extra)],
-                condition=IfCondition(has_params),
+                condition=when(True),
+                **kwargs,
             ),
             Node(
                 package='smc_stewart',
                 executable=executable,
-                name=name,
                 output='screen',
                 parameters=params(extra),
-                condition=IfCondition(PythonExpression(['not ', has_params])),
+                condition=when(False),
+                **kwargs,
             ),
         ]
 
     actions = [
+        DeclareLaunchArgument('composed', default_value='true',
+                              description='all nodes in one process (false: one per node)'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='lockstep simulated time owned by the bridge'),
         DeclareLaunchArgument('backend', default_value='sim', description='sim or canopen'),
@@ -57,8 +74,13 @@ def generate_launch_description():
         DeclareLaunchArgument('params_file', default_value='',
                               description='ROS 2 parameter YAML overriding the defaults'),
     ]  # fmt: skip
-    actions += node('bridge', 'bridge', {'backend': backend})
-    actions += node('trajectory', 'trajectory', {})
+    # Composed: the parameters go to every node of the process (the bridge's backend, the
+    # controllers' mode); each node takes the keys it declares.
+    actions += node('composed', None, {'backend': backend, 'mode': mode}, 'composed')
+    actions += node('bridge', 'bridge', {'backend': backend}, 'separate')
+    actions += node('trajectory', 'trajectory', {}, 'separate')
     for limb in range(1, N_LIMBS + 1):
-        actions += node('limb_controller', f'limb_controller_{limb}', {'limb': limb, 'mode': mode})
+        actions += node(
+            'limb_controller', f'limb_controller_{limb}', {'limb': limb, 'mode': mode}, 'separate'
+        )
     return LaunchDescription(actions)

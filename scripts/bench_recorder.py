@@ -190,6 +190,7 @@ def main() -> int:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+    from smc_stewart.bag.losses import sequence_losses
     from smc_stewart.bag.reader import BagReader
 
     reader = BagReader(bag)
@@ -199,11 +200,8 @@ def main() -> int:
         count += 1
         payload += len(message.data)
     # Losses from the publishers' sequence numbers (stored per message): a gap is a drop.
-    seq: dict[str, list[int]] = {}
-    for message in reader.messages():
-        seq.setdefault(message.topic, []).append(message.sequence)
-    expected = sum(max(v) - min(v) + 1 for v in seq.values() if min(v) > 0)
-    recorded = sum(len(v) for v in seq.values() if min(v) > 0)
+    losses = sequence_losses(bag)
+    expected, recorded = losses['expected'], losses['messages']
     window_s = wall1 - wall0
     file_bytes = sum(p.stat().st_size for p in reader.files)
     result = {

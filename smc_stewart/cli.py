@@ -19,7 +19,16 @@ from collections.abc import Sequence
 from smc_stewart import __version__
 
 # Modules under smc_stewart.commands that provide verbs (each has ``register(subparsers)``).
-COMMAND_MODULES: list[str] = ['bag', 'kinematics', 'graph', 'demo', 'design', 'verify', 'bench']
+COMMAND_MODULES: list[str] = [
+    'bag',
+    'kinematics',
+    'graph',
+    'operator',
+    'demo',
+    'design',
+    'verify',
+    'bench',
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

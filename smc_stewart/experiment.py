@@ -33,6 +33,9 @@ NS_PER_S = 1_000_000_000
 POLL_S = 0.02  # the demo's own node looks at the graph's progress this often (wall s)
 DRAIN_MAX = 50  # callbacks served per poll at most
 RECORDER_DRAIN_S = 1.0  # wall seconds between stopping the graph and stopping the recorder
+# Real time: the scenario's clock starts this long (wall s) after the bridge runs, so that the
+# scheduled setpoints reach the trajectory node before the first one is due.
+REALTIME_SCHEDULE_AHEAD_S = 1.0
 RECORDED_TOPICS = (
     '/clock',
     '/limbs/reference',
@@ -103,21 +106,17 @@ def _fmt_m(value_m: float) -> str:
     return f'{value_m * 1e6:g} um'
 
 
-def write_overrides(path: Path, scenario: DemoScenario) -> None:
-    """The demo's parameter file: move duration, clock held until start, deterministic bag."""
-    doc = {
-        '/**': {
-            'ros__parameters': {
-                'trajectory': {'min_duration_s': scenario.move_duration_s},
-                # A long bounded wait: on a loaded machine a late command must be waited for,
-                # not skipped, or the run would not be reproducible (a dead node still is
-                # detected, after this many seconds per tick).
-                'lockstep': {'autostart': False, 'end_s': scenario.end_s, 'timeout_s': 5.0},
-                'bag': {'deterministic': True},
-            }
-        }
-    }
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+def write_overrides(path: Path, scenario: DemoScenario, realtime: bool = False) -> None:
+    """The demo's parameter file: move duration; in lockstep the clock held until the start,
+    the end of the clock and a deterministic bag."""
+    values: dict[str, Any] = {'trajectory': {'min_duration_s': scenario.move_duration_s}}
+    if not realtime:
+        # A long bounded wait: on a loaded machine a late command must be waited for, not
+        # skipped, or the run would not be reproducible (a dead node still is detected,
+        # after this many seconds per tick).
+        values['lockstep'] = {'autostart': False, 'end_s': scenario.end_s, 'timeout_s': 5.0}
+        values['bag'] = {'deterministic': True}
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': values}}, sort_keys=False))
 
 
 class _Driver:
@@ -217,15 +216,23 @@ class _Driver:
                 return False
         return True
 
-    def graph_ready(self) -> bool:
+    def graph_ready(self, realtime: bool = False) -> bool:
         return (
             self.start_client.service_is_ready()
             and self.setpoints.get_subscription_count() >= 1
-            and self.node.count_subscribers(self.m.LIMBS_STATE) >= 7  # 6 controllers + recorder
+            # 6 controllers + trajectory + recorder
+            and self.node.count_subscribers(self.m.LIMBS_STATE) >= 8
             and self.node.count_subscribers(self.m.LIMBS_REFERENCE) >= 7
-            and self.node.count_subscribers(self.m.CLOCK) >= 2  # trajectory + recorder
+            # lockstep: the trajectory's clock + the recorder
+            and (realtime or self.node.count_subscribers(self.m.CLOCK) >= 2)
             and self.node.count_publishers(self.m.DIAGNOSTICS) >= 1
         )
+
+    def fresh_bridge(self, timeout_s: float = 5.0) -> dict[str, str]:
+        """The bridge's next report after now."""
+        self.bridge = {}
+        self.spin_until(lambda: bool(self.bridge), timeout_s)
+        return dict(self.bridge)
 
     def schedule(self, start_s: float, position_m: np.ndarray) -> None:
         msg = self._pose_type()
@@ -275,12 +282,21 @@ def run_demo(
     params_files: Sequence[str] = (),
     backend: str = 'sim',
     mode: str | None = None,
-    composed: bool = False,
+    composed: bool = True,
     ros_args: Sequence[str] = (),
     plot: bool = True,
     log=print,
+    realtime: bool = False,
+    intra_process: bool | None = None,
 ) -> dict:
-    """Run the scenario, write ``bag/``, ``metrics.json`` and ``tracking.png`` into ``out_dir``."""
+    """Run the scenario, write ``bag/``, ``metrics.json`` and ``tracking.png`` into ``out_dir``.
+
+    Lockstep (default): simulated time, the clock held until the recorder subscribed and the
+    setpoints are scheduled, reproducible bit for bit. ``realtime``: the graph in real time
+    (``rate_hz`` on the wall clock); the setpoints are scheduled on the wall clock, a lead-in
+    after the bridge reports running, and the figures are taken from that instant on (the
+    start-up re-centring of the piezo happened before it).
+    """
     from smc_stewart.bag.tracking_metrics import load_run, plot_run, tracking_metrics
     from smc_stewart.core.geometry import PlatformGeometry
     from smc_stewart.launcher import GraphProcesses, ProcessSpec, graph_specs
@@ -296,36 +312,42 @@ def run_demo(
         log(f'replacing the previous demo bag in {bag_dir}')
         shutil.rmtree(bag_dir)
     overrides = out_dir / 'demo_params.yaml'
-    write_overrides(overrides, scenario)
+    write_overrides(overrides, scenario, realtime)
     files = [*map(str, params_files), str(overrides)]
     logs = out_dir / 'logs'
-
+    topics = [t for t in RECORDED_TOPICS if not (realtime and t == '/clock')]
     recorder = ProcessSpec(
         'recorder',
         'smc_stewart.nodes.recorder',
         [
             *[a for f in files for a in ('--params-file', str(Path(f).resolve()))],
             '-p', f'output_dir:={bag_dir}',
-            '-p', 'use_sim_time:=true',
-            '-p', f'topics:={json.dumps(list(RECORDED_TOPICS))}',
+            '-p', f'use_sim_time:={"false" if realtime else "true"}',
+            '-p', f'topics:={json.dumps(topics)}',
         ],
     )  # fmt: skip
-    specs = graph_specs(files, lockstep=True, backend=backend, mode=mode, composed=composed)
+    specs = graph_specs(
+        files, lockstep=not realtime, backend=backend, mode=mode, composed=composed,
+        intra_process=intra_process,
+    )  # fmt: skip
     recorder_proc = GraphProcesses([recorder], log_dir=logs)
     graph = GraphProcesses(specs, log_dir=logs)
     driver = None
     wall_start = time.monotonic()
+    origin_s = 0.0  # the graph-clock time the scenario's times count from
+    bridge_start: dict[str, str] = {}
     try:
         recorder_proc.start()
         graph.start()
         driver = _Driver(ros_args)
         log(
-            f'graph: {len(specs)} process(es) + recorder, lockstep at {rate_hz:g} Hz; '
-            f'scenario {scenario.end_s:.2f} s simulated'
+            f'graph: {len(specs)} process(es) + recorder, '
+            f'{"real time" if realtime else "lockstep"} at {rate_hz:g} Hz; '
+            f'scenario {scenario.end_s:.2f} s'
         )
-        topics_needed = [t for t in RECORDED_TOPICS if t not in ('/diagnostics',)]
+        needed = [t for t in topics if t != '/diagnostics']
         if not driver.spin_until(
-            lambda: driver.graph_ready() and driver.recorder_ready(topics_needed),
+            lambda: driver.graph_ready(realtime) and driver.recorder_ready(needed),
             scenario.startup_timeout_s,
         ):
             dead = {**graph.exited(), **recorder_proc.exited()}
@@ -333,43 +355,60 @@ def run_demo(
                 f'graph not ready within {scenario.startup_timeout_s:g} s'
                 + (f'; exited: {dead} (logs in {logs})' if dead else f' (logs in {logs})')
             )
+        if realtime:
+            if not driver.spin_until(lambda: driver.bridge.get('state') == 'running', 30.0):
+                raise RuntimeError(
+                    f'the bridge does not run (state {driver.bridge.get("state", "unknown")!r}; '
+                    f'logs in {logs})'
+                )
+            bridge_start = dict(driver.bridge)
+            origin_s = time.time() + REALTIME_SCHEDULE_AHEAD_S
         home = geometry.home_position_m
         moves = scenario.moves()
         for start_s, px, _label in moves:
-            driver.schedule(start_s, home + np.array([px, 0.0, 0.0]))
+            driver.schedule(origin_s + start_s, home + np.array([px, 0.0, 0.0]))
         if not driver.spin_until(lambda: len(driver.verdicts) >= len(moves), 10.0):
             raise RuntimeError('the trajectory node did not confirm the scheduled setpoints')
         refused = [v.message for v in driver.verdicts if v.level != b'\x00']
         if refused:
             raise RuntimeError(f'setpoints refused: {refused}')
-        problem = driver.start_clock(10.0)
-        if problem:
-            raise RuntimeError(problem)
-        end_ns = int(round(scenario.end_s * NS_PER_S))
+        if not realtime:
+            problem = driver.start_clock(10.0)
+            if problem:
+                raise RuntimeError(problem)
+        end_ns = int(round((origin_s + scenario.end_s) * NS_PER_S))
         run_start = time.monotonic()
         last_print = 0.0
         progress = _Progress(scenario.end_s)
+
+        def scenario_s() -> float:
+            return time.time() - origin_s if realtime else driver.sim_s
 
         def done() -> bool:
             nonlocal last_print
             now = time.monotonic()
             if now - last_print > 0.5:
                 last_print = now
-                progress.show(driver.sim_s)
+                progress.show(scenario_s())
             exited = graph.exited()
             if exited:
                 raise RuntimeError(f'graph process(es) exited during the run: {exited}')
+            if realtime:
+                return driver.reference_ns >= end_ns
             return driver.bridge_finished
 
         finished = driver.spin_until(done, scenario.run_timeout_s)
-        progress.show(driver.sim_s)
+        progress.show(scenario_s())
         progress.close()
         if not finished:
             raise RuntimeError(f'scenario not finished within {scenario.run_timeout_s:g} s wall')
         period_ns = int(round(NS_PER_S / rate_hz))
-        if not driver.spin_until(lambda: driver.last_tick_complete(end_ns, period_ns), 30.0):
+        if not realtime and not driver.spin_until(
+            lambda: driver.last_tick_complete(end_ns, period_ns), 30.0
+        ):
             raise RuntimeError('the last tick was not completed by every node within 30 s')
         run_wall_s = time.monotonic() - run_start
+        bridge_end = driver.fresh_bridge() if realtime else {}
     finally:
         if driver is not None:
             driver.close()
@@ -378,8 +417,9 @@ def run_demo(
         graph.stop()
         time.sleep(RECORDER_DRAIN_S)
         recorder_proc.stop()
-    series = load_run(bag_dir)
-    metrics = tracking_metrics(series, scenario.segments())
+    series = load_run(bag_dir, from_s=origin_s if realtime else None)
+    segments = [(label, origin_s + a, origin_s + b) for label, a, b in scenario.segments()]
+    metrics = tracking_metrics(series, segments)
     result = {
         **metrics.to_json(),
         'ticks': int(round(scenario.end_s * rate_hz)),
@@ -391,8 +431,18 @@ def run_demo(
         'backend': backend,
         'mode': mode or 'dual_stage',
         'composed': composed,
+        'realtime': realtime,
         'bag': str(bag_dir),
     }
+    if realtime:
+        from smc_stewart.benchmarks.rate import window_counts
+
+        window = window_counts(bridge_start, bridge_end)
+        result['loop'] = {
+            'on_time_ratio': window['on_time_ratio'],
+            'held_ratio': window['held'] / window['ticks'] if window['ticks'] else 0.0,
+            'missed_ticks': window['missed'],
+        }
     (out_dir / 'metrics.json').write_text(json.dumps(result, indent=2) + '\n')
     if plot:
         plot_run(series, out_dir / 'tracking.png')
@@ -425,6 +475,12 @@ def results_table(result: dict) -> str:
         f'({result["simulated_s_per_wall_s"]:.2f}x real time); platform error from '
         f'{result["platform_error_source"]}'
     )
+    loop = result.get('loop')
+    if loop:
+        lines.append(
+            f'real time: on time {loop["on_time_ratio"]:.4f} of the periods, held '
+            f'{loop["held_ratio"]:.4f}, {loop["missed_ticks"]} missed'
+        )
     return '\n'.join(lines)
 
 

@@ -1,7 +1,10 @@
 """Start and stop the node graph as processes (what ``ros2 launch`` does on a full install).
 
-The graph: ``bridge``, ``trajectory`` and six ``limb_controller`` nodes, each in its own
-process (default), or all on one executor in one process (``composed``). Stopping signals
+The graph: ``bridge``, ``trajectory`` and six ``limb_controller`` nodes, all on one executor
+in one process with intra-process delivery (``composed``, the default: the real-time
+deployment, :mod:`smc_stewart.nodes.composed`), or each in its own process
+(``composed=False``: ``--separate``, at the rate separate processes hold,
+``config/presets/separate_processes.yaml``). Stopping signals
 the bridge first, so the drives are in the safe hold before any controller goes away, then
 the others; every process is stopped by PID (SIGINT, SIGTERM, SIGKILL after grace periods).
 On Linux the children also get SIGTERM if the launching process ends without stopping them
@@ -70,11 +73,18 @@ def graph_specs(
     lockstep: bool = False,
     backend: str | None = None,
     mode: str | None = None,
-    composed: bool = False,
+    composed: bool = True,
     log_level: str | None = None,
     bridge_params: Sequence[str] = (),
+    intra_process: bool | None = None,
 ) -> list[ProcessSpec]:
-    """The processes of the whole graph, bridge first."""
+    """The processes of the whole graph, bridge first.
+
+    ``intra_process`` (composed only): hand messages between the nodes directly (True), send
+    them through DDS (False), or leave it to ``SMC_STEWART_INTRA_PROCESS`` (None: on).
+    """
+    if intra_process is not None and not composed:
+        raise ValueError('intra_process applies to the composed graph only')
     common: list[str] = []
     for path in params_files:
         common += ['--params-file', str(Path(path).resolve())]
@@ -98,7 +108,8 @@ def graph_specs(
             args += ['-p', assignment]
         if mode:
             args += ['-p', f'mode:={mode}']
-        return [ProcessSpec('graph', 'smc_stewart.nodes.composed', args)]
+        app = [] if intra_process is None else ['--intra-process', 'on' if intra_process else 'off']
+        return [ProcessSpec('graph', 'smc_stewart.nodes.composed', args, app)]
     specs = [
         ProcessSpec('bridge', 'smc_stewart.nodes.bridge', bridge),
         ProcessSpec('trajectory', 'smc_stewart.nodes.trajectory', list(common)),

@@ -85,28 +85,59 @@ def test_bench_rate_refuses_a_rate_the_gains_are_not_designed_for(ros_processes,
     )  # fmt: skip
     assert proc.wait(300) == 1, proc.describe()
     assert 'exited at start' in proc.stderr()
-    assert 'unstable at rate_hz = 200' in (tmp_path / 'logs' / 'limb_controller_1.log').read_text()
+    log = (tmp_path / 'logs' / 'graph.log').read_text()  # the composed graph's process
+    assert 'unstable at rate_hz = 200' in log
+    assert 'smc-stewart design --rate 200 --synthesize' in log  # how to get gains for it
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_bench_rate_reports_the_contract_keys(ros_processes, tmp_path):
-    proc = ros_processes.python(
-        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '1000', '--duration', '3',
-        '--work-dir', str(tmp_path), name='bench_rate',
-    )  # fmt: skip
-    assert proc.wait(300) == 0, proc.describe()
-    result = json.loads(proc.stdout())
-    for key in ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',
-                'command_latency_p50_us', 'command_latency_p99_us'):  # fmt: skip
+CONTRACT_KEYS = ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',
+                 'command_latency_p50_us', 'command_latency_p99_us')  # fmt: skip
+SEPARATE_PROCESSES = {'bridge', 'trajectory'} | {f'limb_controller_{i}' for i in range(1, 7)}
+
+
+def _check_rate_result(result: dict, processes: set[str]) -> None:
+    for key in CONTRACT_KEYS:
         assert key in result, key
     assert result['rate_hz'] == 1000.0
     assert result['ticks'] > 0
     assert 0.0 <= result['on_time_ratio'] <= 1.0
     assert 0.0 <= result['held_ratio'] <= 1.0
-    assert set(result['cpu_share']) == {'bridge', 'trajectory'} | {
-        f'limb_controller_{i}' for i in range(1, 7)
-    }
+    assert isinstance(result['rate_holds'], bool)
+    assert set(result['cpu_share']) == processes
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_rate_reports_the_contract_keys_and_what_the_recorder_kept(ros_processes, tmp_path):
+    """The default graph (composed) with a recorder in its own process: the bag holds the
+    per-tick topics, and its sequence numbers say how many were lost (counted, not asserted
+    zero: that is a wall-clock figure of the machine)."""
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '1000', '--duration', '3',
+        '--record', '--work-dir', str(tmp_path), name='bench_rate',
+    )  # fmt: skip
+    assert proc.wait(300) == 0, proc.describe()
+    result = json.loads(proc.stdout())
+    _check_rate_result(result, {'graph', 'recorder'})
+    assert result['composed'] is True and result['intra_process'] is True
+    recorder = result['recorder']
+    for topic in ('/limbs/state', '/limbs/reference', '/platform/pose', '/limb_1/command'):
+        counts = recorder['topics'][topic]
+        assert counts['messages'] > 500, topic  # every tick of the recording, 1 kHz
+        assert counts['expected'] == counts['messages'] + counts['dropped']
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_bench_rate_runs_separate_processes_too(ros_processes, tmp_path):
+    proc = ros_processes.python(
+        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '1000', '--duration', '2',
+        '--separate', '--work-dir', str(tmp_path), name='bench_rate',
+    )  # fmt: skip
+    assert proc.wait(300) == 0, proc.describe()
+    result = json.loads(proc.stdout())
+    _check_rate_result(result, SEPARATE_PROCESSES)
+    assert result['composed'] is False and result['intra_process'] is False
 
 
 def test_soak_growth_is_judged_on_medians_of_the_first_and_last_quarters():
@@ -133,8 +164,13 @@ def test_bench_soak_samples_every_process_and_the_recorder(ros_processes, tmp_pa
     assert proc.wait(300) == 0, proc.describe()
     result = json.loads(proc.stdout())
     assert result == json.loads((tmp_path / 'soak.json').read_text())
-    names = {'bridge', 'trajectory', 'recorder'} | {f'limb_controller_{i}' for i in range(1, 7)}
-    assert set(result['processes']) == names
+    assert set(result['processes']) == {'graph', 'recorder'}  # the default: composed
+    # The loop's timing, judged per minute (here one window of 15 s after the warm-up).
+    assert len(result['minutes_on_time']) == 1
+    window = result['minutes_on_time'][0]
+    assert 10_000 < window['periods'] < 20_000  # ~15 s at 1 kHz
+    assert 0.0 <= window['on_time_ratio'] <= 1.0
+    assert result['on_time_every_minute'] == window['on_time_ratio']
     for name, figures in result['processes'].items():
         assert figures['samples'] >= 10, name
         assert 20 < figures['rss_after_warmup_mb'] < 2000, name

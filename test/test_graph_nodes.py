@@ -1,7 +1,8 @@
 """The node graph over real DDS: setpoint refusal, safe hold on a dead limb, clean shutdown.
 
 Every process is started through the ``ros_processes`` fixture (isolated ROS domain) and
-stopped by PID. The graph runs in lockstep, so nothing here depends on the machine's speed.
+stopped by PID. The graph runs in lockstep, so nothing here depends on the machine's speed;
+composed in one process (the default deployment) unless a test needs a node's own process.
 """
 
 import json
@@ -113,7 +114,9 @@ def test_valid_setpoint_is_accepted_and_tracked(graph, ros_processes):
     assert wait_for(arrived, 120.0, interval_s=0.5), graph.describe()
 
 
-def test_killing_one_controller_holds_every_limb(graph, ros_processes, tmp_path):
+def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
+    graph = _launch(ros_processes, tmp_path, '--separate')  # a controller process to kill
+    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], graph.describe()
     pids = _pids(graph)
     victim = pids['limb_controller_3']
     os.kill(victim, signal.SIGKILL)
@@ -151,9 +154,12 @@ def test_killing_one_controller_holds_every_limb(graph, ros_processes, tmp_path)
     assert rc == 0, text
 
 
-@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
-def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, composed):
-    launch = _launch(ros_processes, tmp_path, *(['--composed'] if composed else []))
+@pytest.mark.parametrize(
+    'flags', [['--separate'], [], ['--composed']], ids=['processes', 'default', 'composed']
+)
+def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, flags):
+    composed = '--separate' not in flags
+    launch = _launch(ros_processes, tmp_path, *flags)
     assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], launch.describe()
     pids = _pids(launch)
     assert len(pids) == (1 if composed else 8), launch.stderr()
@@ -241,3 +247,40 @@ def test_replaying_the_setpoints_of_a_bag_reruns_the_experiment(ros_processes, t
         return abs(pose['position_m'][0] - 5e-5) < 1e-9
 
     assert wait_for(reached, 180.0, interval_s=1.0), graph.describe()
+
+
+def test_a_node_that_raises_in_the_composed_graph_stops_alone_and_the_limbs_hold(
+    ros_processes, tmp_path
+):
+    """Composed, one controller's callback raises: that node stops (ERROR naming it), the
+    bridge holds every limb at once naming the node, and the other nodes run on."""
+    graph = ros_processes.python(
+        str(Path(__file__).parent / 'ros_scripts' / 'faulty_graph.py'), '3', '400',
+        '--ros-args', '--params-file', str(_params(tmp_path)), '-p', 'use_sim_time:=true',
+        name='faulty_graph',
+    )  # fmt: skip
+    hold = _probe(ros_processes, 'wait-hold', '90', timeout=120)
+    assert hold['ok'], graph.describe()
+    bridge = hold['bridge']
+    assert bridge['_level'] == 2
+    assert 'node limb_controller_3 stopped: ValueError: injected fault' in bridge['_message']
+
+    # Every limb holds (the next state reports the hold outputs: zero motor current).
+    def held() -> bool:
+        effort = _probe(ros_processes, 'wait-hold', '5', timeout=30).get('effort')
+        return effort is not None and np.all(np.array(effort).reshape(6, 2)[:, 0] == 0.0)
+
+    assert wait_for(held, 60.0, interval_s=0.5), graph.describe()
+    assert graph.running(), graph.describe()
+    assert 'callback raised, node limb_controller_3 stopped' in graph.stderr()
+    # The bridge still runs (ticks on: lockstep waits, then advances without limb 3).
+    tick = int(bridge['tick'])
+    assert wait_for(
+        lambda: (
+            int(_probe(ros_processes, 'running', '0.5', timeout=30)['bridge'].get('tick', 0)) > tick
+        ),
+        30.0,
+        interval_s=0.5,
+    ), graph.describe()
+    graph.send(signal.SIGINT)
+    assert graph.wait(30) == 0, graph.describe()

@@ -14,7 +14,15 @@ from smc_stewart.core.params import load_param_file
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = 'smc_stewart'
 # ARCHITECTURE.md section 3: ros2 run smc_stewart <exe>
-ROS_EXECUTABLES = ['trajectory', 'limb_controller', 'bridge', 'recorder', 'player', 'send_pose']
+ROS_EXECUTABLES = [
+    'trajectory',
+    'limb_controller',
+    'bridge',
+    'composed',
+    'recorder',
+    'player',
+    'send_pose',
+]
 REQUIRED_DEPENDS = {
     'rclpy',
     'std_msgs',

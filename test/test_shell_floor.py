@@ -17,10 +17,11 @@ PROBE = r"""
 import json
 import numpy as np
 from smc_stewart.core.geometry import PlatformGeometry
+from smc_stewart.core.kinematics import PoseTracker
 from smc_stewart.core.motion_planner import MotionPlanner
 from smc_stewart.core.params import load_params
 from smc_stewart.hardware.sim import SimBackend
-from smc_stewart.nodes import bridge, limb_controller
+from smc_stewart.nodes import limb_controller
 
 p = load_params(['system', 'platform', 'limb', 'trajectory'])
 sim = SimBackend(p, PlatformGeometry.from_params(p))
@@ -36,13 +37,14 @@ planner = MotionPlanner.from_params(p)
 ref1, _ = planner.step(0.0)
 ref2, _ = planner.step(1.0)
 g = sim.geometry
-fk1 = bridge.forward_kinematics(g, g.home_lengths_m + tip0, seed=None)
-fk2 = bridge.forward_kinematics(g, g.home_lengths_m + tip0 + 1e-6, seed=None)
+tracker = PoseTracker(g, 'compiled')
+fk1 = tracker.update(g.home_lengths_m + tip0)
+fk2 = tracker.update(g.home_lengths_m + tip0 + 1e-6)
 print(json.dumps({
     'tip_moved': bool(np.any(sim.read()[1] != tip0)),
     'law_changed': bool(first[1][0] != second[1][0]),
     'planner_same_object': ref1 is ref2,
-    'fk_changed': bool(np.any(fk1.pose.position_m != fk2.pose.position_m)),
+    'fk_changed': bool(np.any(fk1.position_m != fk2.position_m)),
 }))
 """
 

@@ -6,7 +6,8 @@ nothing unless ``SMC_SHELL_FLOOR=1``. Then in every process of the graph:
 
 - the simulated limbs (``SimBackend.advance`` / ``read``: plant, sensors) stand still and
   return their first measurement;
-- the bridge's forward kinematics (measured and true pose) returns its first solution;
+- the bridge's forward kinematics (``PoseTracker.update``, measured and true pose) returns
+  its first solution;
 - the trajectory's planner (``MotionPlanner.step``: profile, inverse kinematics, the
   reachability verdict) returns its first reference;
 - each limb controller's law returns its first command and ``reset`` does nothing.
@@ -27,9 +28,9 @@ if os.environ.get('SMC_SHELL_FLOOR') == '1':
     def _install() -> None:
         import functools
 
-        from smc_stewart.core import motion_planner
+        from smc_stewart.core import kinematics, motion_planner
         from smc_stewart.hardware import sim
-        from smc_stewart.nodes import bridge, limb_controller
+        from smc_stewart.nodes import limb_controller
 
         def first_result(fn):
             """``fn`` computed once per instance (or once, for a plain function)."""
@@ -47,16 +48,17 @@ if os.environ.get('SMC_SHELL_FLOOR') == '1':
         sim.SimBackend.read = first_result(sim.SimBackend.read)
         sim.SimBackend.true_tip_position_m = first_result(sim.SimBackend.true_tip_position_m)
 
-        fk = bridge.forward_kinematics
+        update = kinematics.PoseTracker.update
         solved = {}  # by the lengths (the measured and the true pose's stand still)
 
-        def forward_kinematics(geometry, lengths, seed=None):
-            key = lengths.tobytes()
+        def pose_update(self, lengths_m):
+            key = (id(self), lengths_m.tobytes())
             if key not in solved:
-                solved[key] = fk(geometry, lengths, seed=seed)
-            return solved[key]
+                solved[key] = update(self, lengths_m)
+            self.pose = solved[key]
+            return self.pose
 
-        bridge.forward_kinematics = forward_kinematics
+        kinematics.PoseTracker.update = pose_update
 
         planner_step = motion_planner.MotionPlanner.step
 

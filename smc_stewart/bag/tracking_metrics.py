@@ -62,8 +62,12 @@ class TrackingMetrics:
         return dict(self.__dict__)
 
 
-def load_run(bag: str | os.PathLike) -> RunSeries:
-    """Decode the reference, platform and limb topics of a bag and align them on stamps."""
+def load_run(bag: str | os.PathLike, from_s: float | None = None) -> RunSeries:
+    """Decode the reference, platform and limb topics of a bag and align them on stamps.
+
+    ``from_s``: keep only the samples stamped at or after this time (s of the graph clock;
+    a real-time run's figures start when its scenario does).
+    """
     reader = BagReader(bag)
     source = POSE_TRUE if POSE_TRUE in reader.topics else POSE_MEASURED
     needed = [POSE_REFERENCE, source, LIMBS_REFERENCE, LIMBS_STATE]
@@ -86,8 +90,9 @@ def load_run(bag: str | os.PathLike) -> RunSeries:
         else:
             index = {n: k for k, n in enumerate(decoded.name)}
             limb_tip[stamp] = [decoded.position[index[n]] for n in tip_names]
-    common = sorted(set(poses[POSE_REFERENCE]) & set(poses[source]))
-    limb_common = sorted(set(limb_ref) & set(limb_tip))
+    first_ns = -1 if from_s is None else int(round(from_s * NS_PER_S))
+    common = sorted(s for s in set(poses[POSE_REFERENCE]) & set(poses[source]) if s >= first_ns)
+    limb_common = sorted(s for s in set(limb_ref) & set(limb_tip) if s >= first_ns)
     if not common or not limb_common:
         raise BagError(f'bag {bag}: no reference and measurement share a stamp')
     return RunSeries(

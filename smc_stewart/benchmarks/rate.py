@@ -1,10 +1,22 @@
-"""Real-time loop benchmark of the full graph (bridge, trajectory, six controllers) over DDS.
+"""Real-time loop benchmark of the full graph (bridge, trajectory, six controllers).
 
 The bridge itself counts, tick by tick, whether all six commands computed from the previous
 sample arrived before the tick (``ticks_commands_on_time`` / ``ticks_commands_late``), its
 period jitter and the command latency (state sent to command received); this benchmark starts
-the graph in real time, waits until it runs, takes the bridge's counters at the start and at
-the end of the window, and the CPU time of every process from ``/proc``.
+the graph in real time (composed with intra-process delivery by default, or one process per
+node), waits until it runs, takes the bridge's counters at the start and at the end of the
+window, and the CPU time of every process from ``/proc``.
+
+``on_time_ratio`` is the share of the window's *periods* whose tick had every command of the
+previous sample: a period the bridge's timer skipped (``missed_ticks``) counts as not on time,
+so a loop that keeps its commands in time only by ticking less often does not pass.
+
+``record``: ``smc-stewart record`` records every topic in a process of its own during the run;
+the result then says how many messages the bag holds per topic and how many the publishers'
+sequence numbers say were lost (:func:`smc_stewart.bag.losses.sequence_losses`).
+
+:func:`run_rate_sweep` finds the highest rate that holds: it runs the graph at a ladder of
+rates, each with gains synthesized for that rate (``smc-stewart design --synthesize``).
 """
 
 from __future__ import annotations
@@ -45,6 +57,114 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_PER_S
 
 
+HOLDS_ON_TIME_RATIO = 0.999  # a rate holds when on_time_ratio reaches this with nothing held
+
+
+def holds(result: dict) -> bool:
+    """The graph held the rate in this run: on time >= 0.999 of the periods, nothing held."""
+    return result['on_time_ratio'] >= HOLDS_ON_TIME_RATIO and result['held_ratio'] == 0.0
+
+
+def _count(report: dict, key: str) -> int:
+    return int(float(report.get(key, 0)))
+
+
+def window_counts(start: dict[str, str], end: dict[str, str]) -> dict:
+    """Ticks, missed periods and the on-time ratio between two bridge reports."""
+    on_time = _count(end, 'ticks_commands_on_time') - _count(start, 'ticks_commands_on_time')
+    late = _count(end, 'ticks_commands_late') - _count(start, 'ticks_commands_late')
+    missed = _count(end, 'missed_ticks') - _count(start, 'missed_ticks')
+    periods = on_time + late + missed
+    return {
+        'ticks': on_time + late,
+        'missed': missed,
+        'periods': periods,
+        'on_time_ratio': on_time / periods if periods else 0.0,
+        'held': _count(end, 'ticks_held') - _count(start, 'ticks_held'),
+    }
+
+
+class GraphMonitor:
+    """The benchmarks' own node: follows the bridge and the controllers on ``/diagnostics``
+    and can call ``/bridge/enable``."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.signals import SignalHandlerOptions
+        from std_srvs.srv import Trigger
+
+        from smc_stewart.nodes import messages as m
+
+        self._rclpy = rclpy
+        self._trigger = Trigger
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name)
+        self.bridge: dict[str, str] = {}
+        self.limbs: dict[str, dict[str, str]] = {}  # the controllers' last reports, by name
+        self.node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diag, 50)
+        self._enable = self.node.create_client(Trigger, m.ENABLE_SERVICE)
+
+    def _on_diag(self, msg) -> None:
+        for status in msg.status:
+            if status.name == 'bridge':
+                self.bridge = {kv.key: kv.value for kv in status.values}
+                self.bridge['_received'] = str(time.monotonic())
+            elif status.name.startswith('limb_controller'):
+                self.limbs[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def spin_for(self, seconds: float, until=lambda: False) -> bool:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            if until():
+                return True
+            self._rclpy.spin_once(self.node, timeout_sec=0.05)
+        return until()
+
+    def fresh(self) -> dict[str, str]:
+        """The next bridge report after now."""
+        since = time.monotonic()
+        self.spin_for(5.0, lambda: float(self.bridge.get('_received', 0.0)) > since)
+        return dict(self.bridge)
+
+    def wait_running(self, graph, rate_hz: float, timeout_s: float, logs: Path) -> None:
+        """Until the bridge has run (an overloaded graph may already hold); RuntimeError with
+        the reason when a process exits or nothing runs within ``timeout_s``."""
+        running = self.spin_for(
+            timeout_s,
+            lambda: self.bridge.get('state') in ('running', 'holding') or bool(graph.exited()),
+        )
+        if graph.exited():
+            raise RuntimeError(
+                f'graph process(es) exited at start: {graph.exited()} (exit code 2 is a refused '
+                f'configuration, e.g. gains unstable at {rate_hz:g} Hz; logs in {logs})'
+            )
+        if not running:
+            raise RuntimeError(
+                f'graph not running within {timeout_s:g} s '
+                f'(bridge: {self.bridge.get("state", "no diagnostics")}; logs in {logs})'
+                + _stale_reason(self.limbs, rate_hz)
+            )
+
+    def leave_startup_hold(self) -> tuple[dict[str, str], int]:
+        """The first report of the window, after re-enabling (as an operator would) if a
+        start-up transient tripped the watchdog; and how many re-enables it took."""
+        re_enables = 0
+        start = self.fresh()
+        while start.get('state') == 'holding' and re_enables < MAX_RE_ENABLES:
+            re_enables += 1
+            future = self._enable.call_async(self._trigger.Request())
+            self.spin_for(5.0, future.done)
+            self.spin_for(5.0, lambda: self.bridge.get('state') == 'running')
+            self.spin_for(1.0)
+            start = self.fresh()
+        return start, re_enables
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._rclpy.try_shutdown()
+
+
 def run_rate_benchmark(
     rate_hz: float,
     duration_s: float,
@@ -53,132 +173,169 @@ def run_rate_benchmark(
     work_dir: Path,
     startup_timeout_s: float = 120.0,
     specs: Callable[..., list] | None = None,
+    intra_process: bool | None = None,
+    record: bool = False,
 ) -> dict:
     """Run the graph in real time at ``rate_hz`` for ``duration_s``; the figures as a dict.
 
     ``specs`` (default :func:`smc_stewart.launcher.graph_specs`, same arguments) makes the
     processes, e.g. with some replaced (``scripts/bench_rate_c_probes.py``).
+    ``intra_process`` (composed): on, off, or None (the default, on).
     """
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.signals import SignalHandlerOptions
-    from std_srvs.srv import Trigger
-
     from smc_stewart.launcher import GraphProcesses, graph_specs
-    from smc_stewart.nodes import messages as m
 
     work_dir.mkdir(parents=True, exist_ok=True)
     override = work_dir / 'bench_rate.yaml'
-    override.write_text(
-        yaml.safe_dump(
-            {'/**': {'ros__parameters': {'rate_hz': float(rate_hz), 'diagnostics_period_s': 0.5}}}
-        )
-    )
+    overrides = {
+        'rate_hz': float(rate_hz),
+        'diagnostics_period_s': 0.5,
+        # The jitter and latency percentiles of the end report cover exactly the window.
+        'timing_window_periods': max(16, int(round(duration_s * rate_hz))),
+    }
+    override.write_text(yaml.safe_dump({'/**': {'ros__parameters': overrides}}))
     make_specs = graph_specs if specs is None else specs
-    graph = GraphProcesses(
-        make_specs([*params_files, str(override)], composed=composed), log_dir=work_dir / 'logs'
+    files = [*map(str, params_files), str(override)]
+    options = {'composed': composed}
+    if intra_process is not None:
+        options['intra_process'] = intra_process
+    graph = GraphProcesses(make_specs(files, **options), log_dir=work_dir / 'logs')
+    bag_dir = work_dir / 'bag'
+    recorder = GraphProcesses(
+        [recorder_spec(files, bag_dir)] if record else [], log_dir=work_dir / 'logs'
     )
-    bridge: dict[str, str] = {}
-    limbs: dict[str, dict[str, str]] = {}  # the limb controllers' last diagnostics, by name
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('smc_stewart_bench_rate')
-
-    def on_diag(msg) -> None:
-        for status in msg.status:
-            if status.name == 'bridge':
-                bridge.clear()
-                bridge.update({kv.key: kv.value for kv in status.values})
-                bridge['_received'] = str(time.monotonic())
-            elif status.name.startswith('limb_controller'):
-                limbs[status.name] = {kv.key: kv.value for kv in status.values}
-
-    node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, on_diag, 50)
-    enable = node.create_client(Trigger, m.ENABLE_SERVICE)
-
-    def spin_for(seconds: float, until=lambda: False) -> bool:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            if until():
-                return True
-            rclpy.spin_once(node, timeout_sec=0.05)
-        return until()
-
-    def fresh() -> dict[str, str]:
-        """The next bridge report after now."""
-        since = time.monotonic()
-        spin_for(5.0, lambda: float(bridge.get('_received', 0.0)) > since)
-        return dict(bridge)
-
+    monitor = GraphMonitor('smc_stewart_bench_rate')
     try:
+        recorder.start()
         graph.start()
-        # Up once the bridge has run; an overloaded graph may already have tripped the
-        # watchdog (running -> holding) before its first report: re-enabled below.
-        running = spin_for(
-            startup_timeout_s,
-            lambda: bridge.get('state') in ('running', 'holding') or bool(graph.exited()),
-        )
-        if graph.exited():
-            raise RuntimeError(
-                f'graph process(es) exited at start: {graph.exited()} (exit code 2 is a refused '
-                f'configuration, e.g. gains unstable at {rate_hz:g} Hz; logs in '
-                f'{work_dir / "logs"})'
-            )
-        if not running:
-            raise RuntimeError(
-                f'graph not running within {startup_timeout_s:g} s '
-                f'(bridge: {bridge.get("state", "no diagnostics")}; logs in {work_dir / "logs"})'
-                + _stale_reason(limbs, rate_hz)
-            )
-        spin_for(1.0)  # past the start-up transient
-        # A start-up transient (the last controller process still warming up) can trip the
-        # watchdog into the safe hold, and a held platform sends no commands to count: an
-        # explicit re-enable, as an operator would, before the window opens.
-        re_enables = 0
-        start = fresh()
-        while start.get('state') == 'holding' and re_enables < MAX_RE_ENABLES:
-            re_enables += 1
-            future = enable.call_async(Trigger.Request())
-            spin_for(5.0, future.done)
-            spin_for(5.0, lambda: bridge.get('state') == 'running')
-            spin_for(1.0)
-            start = fresh()
-        cpu0 = {name: _cpu_s(pid) for name, pid in graph.pids().items()}
+        monitor.wait_running(graph, rate_hz, startup_timeout_s, work_dir / 'logs')
+        monitor.spin_for(1.0)  # past the start-up transient
+        start, re_enables = monitor.leave_startup_hold()
+        pids = {**graph.pids(), **recorder.pids()}
+        cpu0 = {name: _cpu_s(pid) for name, pid in pids.items()}
         t0 = time.monotonic()
-        spin_for(duration_s)
-        end = fresh()
+        monitor.spin_for(duration_s)
+        end = monitor.fresh()
         wall = time.monotonic() - t0
-        cpu1 = {name: _cpu_s(pid) for name, pid in graph.pids().items()}
+        cpu1 = {name: _cpu_s(pid) for name, pid in pids.items()}
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        monitor.close()
         graph.stop()
+        recorder.stop()  # after the graph: it drains what is in flight, then closes the bag
 
-    def count(report, key) -> int:
-        return int(float(report.get(key, 0)))
-
-    on_time = count(end, 'ticks_commands_on_time') - count(start, 'ticks_commands_on_time')
-    late = count(end, 'ticks_commands_late') - count(start, 'ticks_commands_late')
-    ticks = on_time + late
-    return {
+    window = window_counts(start, end)
+    ticks, missed = window['ticks'], window['missed']
+    count = _count
+    result = {
         'rate_hz': float(rate_hz),
         'composed': composed,
+        'intra_process': (intra_process is not False) if composed else False,
         'duration_s': wall,
         'ticks': ticks,
         'expected_ticks': int(round(wall * rate_hz)),
-        'on_time_ratio': on_time / ticks if ticks else 0.0,
+        'on_time_ratio': window['on_time_ratio'],
         'period_jitter_p99_us': float(end.get('period_jitter_p99_us', 'nan')),
         'command_latency_p50_us': float(end.get('command_latency_p50_us', 'nan')),
         'command_latency_p99_us': float(end.get('command_latency_p99_us', 'nan')),
-        'missed_ticks': count(end, 'missed_ticks') - count(start, 'missed_ticks'),
+        'missed_ticks': missed,
         'holds': count(end, 'holds') - count(start, 'holds'),  # within the window
         # Share of the window's ticks that ran held (WAITING or SAFE HOLD, no law output
         # applied): an overloaded graph trips the watchdog, and a held controller mostly
         # echoes the hold, so on_time_ratio then times the messaging, not the laws.
-        'held_ratio': (count(end, 'ticks_held') - count(start, 'ticks_held')) / ticks
-        if ticks
-        else 0.0,
+        'held_ratio': window['held'] / ticks if ticks else 0.0,
         'state_at_end': end.get('state', ''),
         're_enables_before_window': re_enables,
         'cpu_share': {name: (cpu1[name] - cpu0[name]) / wall for name in cpu1},
+        'cpu_per_tick_us': float(end.get('cpu_per_tick_us', 'nan')),
         'cores': os.cpu_count(),
     }
+    result['rate_holds'] = holds(result)
+    if record:
+        result['recorder'] = _recording(bag_dir)
+    return result
+
+
+def recorder_spec(params_files: Sequence[str], bag_dir: Path):
+    """``smc-stewart record`` of every topic into ``bag_dir``, as a graph process."""
+    from smc_stewart.launcher import ProcessSpec
+
+    args = [a for f in params_files for a in ('--params-file', str(Path(f).resolve()))]
+    return ProcessSpec(
+        'recorder', 'smc_stewart.nodes.recorder', [*args, '-p', f'output_dir:={bag_dir}']
+    )
+
+
+def _recording(bag_dir: Path) -> dict:
+    """What the recorder kept: messages per per-tick topic and the losses (sequence gaps)."""
+    from smc_stewart.bag.errors import BagError
+    from smc_stewart.bag.losses import sequence_losses
+
+    try:
+        losses = sequence_losses(bag_dir)
+    except BagError as exc:
+        return {'error': str(exc)}
+    return {'bag': str(bag_dir), **losses}
+
+
+def write_synthesized(path: Path, rate_hz: float, params_files: Sequence[str]) -> Path:
+    """The gains for ``rate_hz`` (on top of ``params_files``) as a parameter file at ``path``,
+    as ``smc-stewart design --rate HZ --synthesize --out PATH`` writes it."""
+    from smc_stewart.core.gain_synthesis import synthesized_file_text
+    from smc_stewart.core.params import load_params
+
+    params = load_params(('system', 'limb'), params_files)
+    command = f'smc-stewart bench rate --sweep ({rate_hz:g} Hz)'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(synthesized_file_text(params, rate_hz, command))
+    return path
+
+
+def run_rate_sweep(
+    composed: bool,
+    params_files: Sequence[str],
+    work_dir: Path,
+    duration_s: float = 10.0,
+    rates_hz: Sequence[float] = (),
+    progress: Callable[[dict], None] | None = None,
+) -> dict:
+    """The highest rate that holds (:func:`holds`): each rate of ``rates_hz`` (default a
+    ladder up to 4 kHz, stopping after the second rate that fails) with gains synthesized for
+    it, then bisection between the highest that held and the next one tried.
+
+    Returns ``{"composed", "rows": [result of each run], "highest_rate_hz"}`` (0 when none
+    held).
+    """
+    ladder = list(rates_hz) or [100.0, 200.0, 300.0, 400.0, 500.0, 750.0, 1000.0, 1500.0,
+                                2000.0, 3000.0, 4000.0]  # fmt: skip
+    rows: list[dict] = []
+
+    def run(rate: float) -> bool:
+        gains = work_dir / f'gains_{rate:g}hz.yaml'
+        write_synthesized(gains, rate, params_files)
+        result = run_rate_benchmark(
+            rate, duration_s, composed, [*params_files, str(gains)], work_dir / f'{rate:g}hz'
+        )
+        rows.append(result)
+        if progress is not None:
+            progress(result)
+        return result['rate_holds']
+
+    best, failing = 0.0, []
+    for rate in ladder:
+        if run(rate):
+            best = rate
+        else:
+            failing.append(rate)
+            if len(failing) >= 2:
+                break
+    above = [rate for rate in failing if rate > best]
+    if best and above and not rates_hz:
+        low, high = best, min(above)
+        for _ in range(3):  # to about an eighth of the gap
+            middle = round((low + high) / 2.0 / 10.0) * 10.0
+            if middle in (low, high):
+                break
+            if run(middle):
+                low = best = middle
+            else:
+                high = middle
+    return {'composed': composed, 'rows': rows, 'highest_rate_hz': best}

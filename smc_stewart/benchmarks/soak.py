@@ -1,4 +1,9 @@
-"""Endurance benchmark: the full graph plus the recorder in real time, memory sampled.
+"""Endurance benchmark: the full graph plus the recorder in real time, memory and timing sampled.
+
+The loop's timing is judged minute by minute from the bridge's counters on ``/diagnostics``:
+``minutes_on_time`` lists each minute's on-time ratio (periods whose tick had every command
+in time, missed periods counting as late) and its held ratio; ``on_time_every_minute`` is the
+worst of them.
 
 Every process's resident set (``VmRSS`` of ``/proc/<pid>/status``) is sampled every
 ``sample_period_s``. Growth is judged after a warm-up (imports, DDS discovery, the first
@@ -58,7 +63,8 @@ def run_soak_benchmark(
     progress: Callable[[float, float], None] | None = None,
 ) -> dict:
     """Run the real-time graph for ``minutes`` (after ``warmup_s``); the figures as a dict."""
-    from smc_stewart.launcher import GraphProcesses, ProcessSpec, graph_specs
+    from smc_stewart.benchmarks.rate import GraphMonitor, recorder_spec, window_counts
+    from smc_stewart.launcher import GraphProcesses, graph_specs
 
     work_dir.mkdir(parents=True, exist_ok=True)
     override = work_dir / 'bench_soak.yaml'
@@ -67,24 +73,17 @@ def run_soak_benchmark(
     bag_dir = work_dir / 'bag'
     specs = graph_specs(files, composed=composed)
     if record:
-        specs.append(
-            ProcessSpec(
-                'recorder',
-                'smc_stewart.nodes.recorder',
-                [
-                    *[a for f in files for a in ('--params-file', str(Path(f).resolve()))],
-                    '-p',
-                    f'output_dir:={bag_dir}',
-                ],
-            )  # fmt: skip
-        )
+        specs.insert(0, recorder_spec(files, bag_dir))
     graph = GraphProcesses(specs, log_dir=work_dir / 'logs')
     samples: dict[str, list[tuple[float, int]]] = {spec.name: [] for spec in specs}
     total_s = warmup_s + 60.0 * minutes
+    minute_reports: list[dict[str, str]] = []
+    monitor = GraphMonitor('smc_stewart_bench_soak')
     try:
         graph.start()
         t0 = time.monotonic()
         next_sample = t0
+        next_minute = t0 + warmup_s
         while (now := time.monotonic()) - t0 < total_s:
             exited = graph.exited()
             if exited:
@@ -99,8 +98,13 @@ def run_soak_benchmark(
                 next_sample += sample_period_s
                 if progress is not None:
                     progress(now - t0, total_s)
-            time.sleep(min(0.5, max(0.0, next_sample - time.monotonic())))
+            if now >= next_minute:
+                minute_reports.append(monitor.fresh())
+                next_minute += 60.0
+            monitor.spin_for(min(0.5, max(0.0, min(next_sample, next_minute) - time.monotonic())))
+        minute_reports.append(monitor.fresh())
     finally:
+        monitor.close()
         codes = graph.stop()
     processes = {}
     rss_series = {}
@@ -114,8 +118,20 @@ def run_soak_benchmark(
             'growth': growth(after) if len(after) >= 4 else None,
             'samples': len(after),
         }
+    pairs = zip(minute_reports[:-1], minute_reports[1:], strict=True)
+    windows = [window_counts(a, b) for a, b in pairs]
+    minutes_on_time = [
+        {
+            'on_time_ratio': w['on_time_ratio'],
+            'held_ratio': w['held'] / w['ticks'] if w['ticks'] else 0.0,
+            'periods': w['periods'],
+        }
+        for w in windows
+    ]
     result = {
         'minutes': minutes,
+        'minutes_on_time': minutes_on_time,
+        'on_time_every_minute': min((w['on_time_ratio'] for w in windows), default=0.0),
         'rate_hz': float(rate_hz),
         'composed': composed,
         'warmup_s': warmup_s,

@@ -24,7 +24,22 @@ def register(subparsers) -> None:
     )
     rate.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
     rate.add_argument('--duration', type=float, default=10.0, metavar='S')
-    rate.add_argument('--composed', action='store_true', help='all nodes in one process')
+    _deployment_arguments(rate)
+    rate.add_argument(
+        '--intra-process', choices=('on', 'off', 'both'), default=None,
+        help='composed: hand messages between the nodes directly (on, default), through DDS '
+        '(off), or both, alternately in one run (JSON: {"on": {...}, "off": {...}})',
+    )  # fmt: skip
+    rate.add_argument(
+        '--record', action='store_true',
+        help='also record every topic with `smc-stewart record` in its own process and '
+        'count what the bag lost (JSON key "recorder")',
+    )  # fmt: skip
+    rate.add_argument(
+        '--sweep', action='store_true',
+        help='find the highest rate that holds on_time_ratio >= 0.999 with nothing held, '
+        'each rate with gains synthesized for it (JSON: rows and highest_rate_hz)',
+    )  # fmt: skip
     rate.add_argument('--params', action='append', default=[], metavar='FILE')
     rate.add_argument('--work-dir', type=Path, help='logs and the generated parameter file')
     rate.set_defaults(func=run_rate)
@@ -60,7 +75,7 @@ def register(subparsers) -> None:
     )
     soak.add_argument('--minutes', type=float, default=10.0, metavar='M')
     soak.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
-    soak.add_argument('--composed', action='store_true', help='all graph nodes in one process')
+    _deployment_arguments(soak)
     soak.add_argument('--no-record', action='store_true', help='without the recorder')
     soak.add_argument('--warmup', type=float, default=60.0, metavar='S',
                       help='seconds before the growth is judged (default 60)')  # fmt: skip
@@ -70,13 +85,60 @@ def register(subparsers) -> None:
     soak.set_defaults(func=run_soak)
 
 
-def run_rate(args: argparse.Namespace) -> int:
-    from smc_stewart.benchmarks.rate import run_rate_benchmark
+def _deployment_arguments(parser) -> None:
+    kind = parser.add_mutually_exclusive_group()
+    kind.add_argument('--separate', action='store_true', help='one process per node')
+    kind.add_argument(
+        '--composed', action='store_true', help='all nodes in one process (the default)'
+    )
 
+
+def run_rate(args: argparse.Namespace) -> int:
+    from smc_stewart.benchmarks.rate import run_rate_benchmark, run_rate_sweep
+
+    composed = not args.separate
+    if args.intra_process is not None and not composed:
+        print('bench rate: --intra-process applies to the composed graph', file=sys.stderr)
+        return 2
+    if args.sweep and (args.intra_process == 'both' or args.record):
+        print('bench rate: --sweep runs one deployment, without --record', file=sys.stderr)
+        return 2
     work = args.work_dir or Path(tempfile.mkdtemp(prefix='smc_stewart_bench_rate_'))
-    print(f'bench rate: {args.rate:g} Hz for {args.duration:g} s, logs in {work}', file=sys.stderr)
+    kind = 'composed' if composed else 'separate processes'
     try:
-        result = run_rate_benchmark(args.rate, args.duration, args.composed, args.params, work)
+        if args.sweep:
+            print(f'bench rate --sweep ({kind}): {args.duration:g} s per rate, logs in {work}',
+                  file=sys.stderr)  # fmt: skip
+
+            def progress(row: dict) -> None:
+                print(f'  {row["rate_hz"]:g} Hz: on time {row["on_time_ratio"]:.4f}, held '
+                      f'{row["held_ratio"]:.3f} -> {"holds" if row["rate_holds"] else "fails"}',
+                      file=sys.stderr)  # fmt: skip
+
+            result = run_rate_sweep(composed, args.params, work, args.duration, progress=progress)
+        elif args.intra_process == 'both':
+            print(f'bench rate: {args.rate:g} Hz for {args.duration:g} s, intra-process on and '
+                  f'off alternately, logs in {work}', file=sys.stderr)  # fmt: skip
+            result = {
+                mode: run_rate_benchmark(
+                    args.rate,
+                    args.duration,
+                    True,
+                    args.params,
+                    work / f'intra_{mode}',
+                    intra_process=mode == 'on',
+                    record=args.record,
+                )  # fmt: skip
+                for mode in ('on', 'off')
+            }
+        else:
+            print(f'bench rate: {args.rate:g} Hz for {args.duration:g} s ({kind}), logs in '
+                  f'{work}', file=sys.stderr)  # fmt: skip
+            intra = None if args.intra_process is None else args.intra_process == 'on'
+            result = run_rate_benchmark(
+                args.rate, args.duration, composed, args.params, work,
+                intra_process=intra, record=args.record,
+            )  # fmt: skip
     except RuntimeError as exc:
         print(f'bench rate: {exc}', file=sys.stderr)
         return 1
@@ -137,7 +199,7 @@ def run_soak(args: argparse.Namespace) -> int:
 
     try:
         result = run_soak_benchmark(
-            args.minutes, args.rate, args.composed, args.params, work,
+            args.minutes, args.rate, not args.separate, args.params, work,
             warmup_s=args.warmup, sample_period_s=args.sample_period,
             record=not args.no_record, progress=progress,
         )  # fmt: skip

@@ -13,13 +13,18 @@ from smc_stewart.commands.graph import add_graph_arguments
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'demo',
-        help='the thesis platform experiment in lockstep simulation, bag and metrics',
-        description='Start the graph in lockstep, run the p_x sigmoids of 0.2 mm, 0.1 mm and '
-        '50 um (config/demo.yaml), record a bag of all topics into DIR, print a results '
-        'table and write DIR/metrics.json and DIR/tracking.png.',
+        help='the thesis platform experiment in simulation, bag and metrics',
+        description='Start the graph (in lockstep, or --realtime), run the p_x sigmoids of '
+        '0.2 mm, 0.1 mm and 50 um (config/demo.yaml), record a bag of all topics into DIR, '
+        'print a results table and write DIR/metrics.json and DIR/tracking.png.',
     )
     p.add_argument('--out', type=Path, default=Path('demo_out'), metavar='DIR')
-    add_graph_arguments(p, lockstep_option=False)  # the demo always runs in lockstep
+    p.add_argument(
+        '--realtime', action='store_true',
+        help='run the scenario in real time (rate_hz on the wall clock) instead of lockstep; '
+        'metrics.json then also has the loop\'s on-time figures ("loop")',
+    )  # fmt: skip
+    add_graph_arguments(p, lockstep_option=False)  # lockstep unless --realtime
     p.set_defaults(backend='sim')
     p.add_argument('--no-plot', action='store_true', help='skip the PNG')
     p.add_argument('--json', action='store_true', help='print metrics.json on stdout')
@@ -27,22 +32,26 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from smc_stewart.commands.graph import deployment
     from smc_stewart.core.params import ConfigError
     from smc_stewart.experiment import results_table, run_demo
 
     def log(text: str) -> None:
         print(text, file=sys.stderr)
 
+    composed, intra = deployment(args)
     try:
         result = run_demo(
             args.out,
             params_files=args.params,
             backend=args.backend,
             mode=args.mode,
-            composed=args.composed,
+            composed=composed,
+            intra_process=intra,
             ros_args=getattr(args, 'ros_args', []),
             plot=not args.no_plot,
             log=log,
+            realtime=args.realtime,
         )
     except ConfigError as exc:
         print(f'demo: {exc}', file=sys.stderr)

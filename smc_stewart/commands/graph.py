@@ -15,9 +15,10 @@ def register(subparsers) -> None:
     launch = subparsers.add_parser(
         'launch',
         help='start the whole graph (trajectory, 6 limb controllers, bridge)',
-        description='Start bridge, trajectory and six limb controllers (separate processes, '
-        'or --composed in one), print their status, stop cleanly on Ctrl-C / SIGTERM '
-        '(the bridge first, so the drives hold before anything else stops).',
+        description='Start bridge, trajectory and six limb controllers (in one process with '
+        'intra-process delivery, the real-time deployment; --separate: one process each), '
+        'print their status, stop cleanly on Ctrl-C / SIGTERM (the bridge first, so the '
+        'drives hold before anything else stops).',
     )
     add_graph_arguments(launch)
     launch.add_argument('--log-dir', type=Path, help='write each process log to DIR/<name>.log')
@@ -42,7 +43,7 @@ def add_graph_arguments(parser: argparse.ArgumentParser, lockstep_option: bool =
     """Options shared by the verbs that start the graph (launch, demo)."""
     from smc_stewart.core.dual_stage import MODE_NAMES
 
-    parser.add_argument('--composed', action='store_true', help='all nodes in one process')
+    add_deployment_arguments(parser)
     parser.add_argument(
         '--params', action='append', default=[], metavar='FILE',
         help='ROS 2 parameter YAML overriding the defaults (repeatable)',
@@ -54,6 +55,33 @@ def add_graph_arguments(parser: argparse.ArgumentParser, lockstep_option: bool =
             '--lockstep', action='store_true',
             help='simulated time owned by the bridge (/clock, use_sim_time)',
         )  # fmt: skip
+
+
+def add_deployment_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--separate`` / ``--composed`` and ``--intra-process`` (launch, demo, bench)."""
+    kind = parser.add_mutually_exclusive_group()
+    kind.add_argument(
+        '--separate', action='store_true',
+        help='one process per node (default: all nodes in one process)',
+    )  # fmt: skip
+    kind.add_argument(
+        '--composed', action='store_true',
+        help='all nodes in one process with intra-process delivery (the default)',
+    )  # fmt: skip
+    parser.add_argument(
+        '--intra-process', choices=('on', 'off'), default=None,
+        help='composed: hand messages between the nodes directly (on, default) or send '
+        'them all through DDS (off, for comparison)',
+    )  # fmt: skip
+
+
+def deployment(args: argparse.Namespace) -> tuple[bool, bool | None]:
+    """``(composed, intra_process)`` from :func:`add_deployment_arguments`' options."""
+    composed = not args.separate
+    choice = getattr(args, 'intra_process', None)
+    if choice is not None and not composed:
+        raise SystemExit('--intra-process applies to the composed graph, not with --separate')
+    return composed, None if choice is None else choice == 'on'
 
 
 def _ros_args(args: argparse.Namespace) -> list[str]:
@@ -76,12 +104,14 @@ def run_launch(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f'launch: {exc}', file=sys.stderr)
         return 2
+    composed, intra = deployment(args)
     specs = graph_specs(
         args.params,
         lockstep=args.lockstep,
         backend=args.backend,
         mode=args.mode,
-        composed=args.composed,
+        composed=composed,
+        intra_process=intra,
     )
     graph = GraphProcesses(specs, log_dir=args.log_dir)
     stop = {'why': ''}

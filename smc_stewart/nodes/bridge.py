@@ -1,15 +1,20 @@
 """The ``bridge`` node: the plant side of the loop (simulated limbs or CANopen drives).
 
-Every tick (ARCHITECTURE.md section 2): let one period pass with the applied outputs
-(:meth:`Backend.advance`), sample the sensors and publish ``/limbs/state`` and the measured
-pose ``/platform/pose`` (forward kinematics of the measured tip elongations, seeded by the
-previous pose), then apply the newest command of every limb, or hold all limbs when the
-watchdog says so. A command computed from the sample of tick k is thus applied from tick
-k+1 (one period of transport delay).
+Every tick (ARCHITECTURE.md section 2; the order and the policy are
+:class:`~smc_stewart.core.plant_loop.PlantLoop`'s, this node wires them to topics): let one
+period pass with the applied outputs (:meth:`Backend.advance`), sample the sensors, apply the
+newest command of every limb or hold all limbs when the watchdog says so, and publish
+``/limbs/state`` and the measured pose ``/platform/pose`` (forward kinematics of the measured
+tip elongations, seeded by the previous pose). A command computed from the sample of tick k
+is thus applied from tick k+1 (one period of transport delay).
 
-Timing: real time ticks on a steady-clock timer at ``rate_hz``. Lockstep (``use_sim_time``)
+Timing: real time ticks on a steady-clock timer at ``rate_hz``, samples stamped on the grid of
+whole periods of the node clock (``_stamp_ns``). Lockstep (``use_sim_time``)
 owns ``/clock``: tick k+1 happens only when the six commands for tick k arrived (or after the
 bounded wait ``lockstep.timeout_s``), so a run is reproducible whatever the machine load.
+A real-time loop that cannot hold its rate (on-time share of a second below 0.99) says so in
+one ERROR naming the measured ratio and the CPU per tick
+(:class:`~smc_stewart.core.loop_timing.OverloadMonitor`), besides the watchdog's hold.
 
 ``/limbs/state`` also carries, in ``effort``, the outputs that act during the coming period:
 motor current (A) on ``limb_<i>_macro`` and piezo voltage (V) on ``limb_<i>_tip``, exactly
@@ -28,16 +33,16 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from smc_stewart.core import compiled
 from smc_stewart.core.geometry import PlatformGeometry
-from smc_stewart.core.kinematics import ForwardKinematicsError, Pose, forward_kinematics
-from smc_stewart.core.loop_timing import PeriodMonitor, SampleWindow
+from smc_stewart.core.kinematics import ForwardKinematicsError, PoseTracker
+from smc_stewart.core.loop_timing import OverloadMonitor, PeriodMonitor, SampleWindow
 from smc_stewart.core.params import (
     ConfigError,
     require_bool,
@@ -45,13 +50,21 @@ from smc_stewart.core.params import (
     require_int,
     require_str,
 )
-from smc_stewart.core.watchdog import CommandWatchdog, WatchdogState
+from smc_stewart.core.plant_loop import PlantLoop, Transition
+from smc_stewart.core.watchdog import WatchdogState
 from smc_stewart.nodes import messages as m
-from smc_stewart.nodes.common import declare_params, parse_node_args, poll_sim_clock, run_nodes
+from smc_stewart.nodes.common import (
+    GraphNode,
+    declare_params,
+    parse_node_args,
+    poll_sim_clock,
+    run_nodes,
+)
 from smc_stewart.nodes.markers import platform_markers
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
+OPERATOR_HOLD_REASON = 'operator'  # /bridge/hold: the reason of the latched hold
 NS_PER_S = 1_000_000_000
 
 
@@ -68,6 +81,9 @@ class BridgeSettings:
         self.timeout_s = require_float(params, 'lockstep.timeout_s', min_value=0.001)
         self.diagnostics_period_s = require_float(params, 'diagnostics_period_s', min_value=0.01)
         self.markers_period_s = require_float(params, 'markers_period_s', min_value=0.0)
+        self.timing_window = require_int(
+            params, 'timing_window_periods', min_value=16, max_value=10_000_000
+        )
         self.autostart = require_bool(params, 'lockstep.autostart')
         end_s = require_float(params, 'lockstep.end_s', min_value=0.0)
         self.end_tick = int(round(end_s * self.rate_hz)) if end_s > 0 else None
@@ -89,8 +105,9 @@ def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
     return CanopenBackend(params, geometry)
 
 
-class BridgeNode(Node):
-    """Owns the back-end, the tick, the watchdog and the measured-pose estimate."""
+class BridgeNode(GraphNode):
+    """Owns the back-end and the plant loop (:class:`~smc_stewart.core.plant_loop.PlantLoop`:
+    tick order, watchdog, command matching, measured pose) and wires them to topics."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('bridge', **kwargs)
@@ -101,35 +118,32 @@ class BridgeNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._backend = make_backend(params, self._geometry, s.backend)
         n = self._backend.n_limbs
-        self._watchdog = CommandWatchdog(n, s.stale_limit)
-
-        # Newest command per limb (tick index, current, voltage).
-        self._cmd_tick = np.full(n, -1, dtype=np.int64)
-        self._cmd_current = np.zeros(n)
-        self._cmd_voltage = np.zeros(n)
-        self._tick = -1
-        self._tick_stamp_ns: dict[int, int] = {}
-        self._tick_sent_ns: dict[int, int] = {}  # system clock, as DDS reception stamps
-        self._pose = Pose.home(self._geometry)
-        self._true_pose = Pose.home(self._geometry)
-        self._fk_failures = 0
-        self._unknown_stamp = 0
+        implementation = compiled.implementation(params)
+        has_true_pose = self._backend.true_tip_position_m() is not None  # sim, simulated drives
+        self._loop = PlantLoop(
+            self._backend,
+            s.stale_limit,
+            period_ns=s.period_ns if self._lockstep else None,
+            pose_tracker=PoseTracker(self._geometry, implementation),
+            true_pose_tracker=PoseTracker(self._geometry, implementation)
+            if has_true_pose
+            else None,
+        )
+        self._watchdog = self._loop.watchdog
+        self._tick_sent_ns: dict[int, int] = {}  # system clock at each tick, for latencies
+        self._unreadable = 0
         self._lockstep_timeouts = 0
         self._finished = False
         self._last_state_mono = time.monotonic()
-        self._period = PeriodMonitor(1.0 / s.rate_hz)
-        self._latency_s = SampleWindow(4096)
-        self._on_time = 0
-        self._late = 0
-        self._held_ticks = 0  # ticks whose period ran with every limb held (not commanded)
+        self._period = PeriodMonitor(1.0 / s.rate_hz, s.timing_window)
+        self._latency_s = SampleWindow(s.timing_window)
+        self._overload = OverloadMonitor(s.rate_hz)
 
         qos = m.CONTROL_QOS
         self._state_pub = self.create_publisher(JointState, m.LIMBS_STATE, qos)
         self._pose_pub = self.create_publisher(PoseStamped, m.POSE_MEASURED, qos)
         self._true_pose_pub = (
-            self.create_publisher(PoseStamped, m.POSE_TRUE, qos)
-            if self._backend.true_tip_position_m() is not None  # sim, or simulated drives
-            else None
+            self.create_publisher(PoseStamped, m.POSE_TRUE, qos) if has_true_pose else None
         )
         self._clock_pub = self.create_publisher(ClockMsg, m.CLOCK, qos) if self._lockstep else None
         self._enabled_pub = self.create_publisher(Bool, m.ENABLED, m.LATCHED_QOS)
@@ -157,6 +171,7 @@ class BridgeNode(Node):
         # diagnostics stamps (ticks are stamped from the tick count).
         self._refresh_clock = poll_sim_clock(self)
         self.create_service(Trigger, m.ENABLE_SERVICE, self._on_enable)
+        self.create_service(Trigger, m.HOLD_SERVICE, self._on_hold)
         self.create_service(Trigger, m.START_SERVICE, self._on_start)
 
         self._state_values = np.empty((n, 2))  # (macro, tip) or (current, voltage) per limb
@@ -175,7 +190,7 @@ class BridgeNode(Node):
         self.get_logger().info(
             f'bridge up: backend={s.backend}, {s.rate_hz:g} Hz, '
             f'{"lockstep (owns /clock)" if self._lockstep else "real time"}, '
-            f'watchdog {s.stale_limit} periods'
+            f'watchdog {s.stale_limit} periods, core {implementation}'
         )
         if self._lockstep and s.autostart:
             self._advance_tick()
@@ -184,48 +199,57 @@ class BridgeNode(Node):
     def _validate(params: dict) -> None:
         BridgeSettings(params)
         PlatformGeometry.from_params(params)
+        compiled.implementation(params)
 
     # ---- the tick ------------------------------------------------------------------------
 
     def _stamp_ns(self, tick: int) -> int:
+        """The sample time of ``tick``: on the loop's grid of whole periods.
+
+        Lockstep: ``tick`` periods. Real time: the period boundary nearest the node clock now,
+        so jitter in the timer does not move the sample times the references are computed
+        for (the simulated plant advances exactly one period per tick; drives sample on the
+        SYNC grid); a tick the timer missed leaves a gap of periods.
+        """
+        period = self._settings.period_ns
         if self._lockstep:
-            return tick * self._settings.period_ns
-        return self.get_clock().now().nanoseconds
+            return tick * period
+        now = time.time_ns()  # the node clock in real time (ROS time = system time)
+        return ((now + period // 2) // period) * period
 
     def _advance_tick(self) -> None:
-        """One loop period: advance the plant, sample, publish, apply the next outputs."""
+        """One loop period: advance the plant, sample, apply the next outputs, publish."""
+        loop = self._loop
         end = self._settings.end_tick
-        if self._lockstep and end is not None and self._tick >= end:
+        if self._lockstep and end is not None and loop.tick >= end:
             if not self._finished:
                 self._finished = True
                 self._backend.hold()
-                self.get_logger().info(f'lockstep end reached at tick {self._tick}: clock stopped')
+                self.get_logger().info(f'lockstep end reached at tick {loop.tick}: clock stopped')
                 self._publish_diagnostics()  # at once: the end is what a lockstep run waits for
             return
         now = time.monotonic()
         sent_ns = time.time_ns()
+        missed_before = self._period.missed_ticks
         self._period.tick(now)
         if not self._lockstep:
             for sub in self._command_subs:
                 take_pending(sub)  # every command that arrived since the last tick
-        if self._tick >= 0:
-            self._backend.advance()
-            if self._cmd_tick.min() >= self._tick:
-                self._on_time += 1
-            else:
-                self._late += 1
-        self._tick += 1
-        k = self._tick
+        late_before = loop.late
+        k = loop.advance()
+        if k and not self._lockstep and self._watchdog.state != WatchdogState.WAITING:
+            missed = self._period.missed_ticks - missed_before
+            message = self._overload.tick(loop.late == late_before, missed)
+            if message:
+                self.get_logger().error(message)
         stamp_ns = self._stamp_ns(k)
-        self._tick_stamp_ns[k] = stamp_ns
         self._tick_sent_ns[k] = sent_ns
-        self._tick_stamp_ns.pop(k - 256, None)
         self._tick_sent_ns.pop(k - 256, None)
-        macro, tip = self._backend.read()
+        macro, tip = loop.sample(stamp_ns)
         # Outputs first, so the state message reports what acts during the coming period:
         # a controller whose own last command is not what it finds there knows, at this
         # very tick (deterministically in lockstep), that it was held, and restarts bumpless.
-        self._apply_outputs(k)
+        self._report(loop.apply())
         self._publish_state(stamp_ns, macro, tip)
         self._update_pose(stamp_ns, tip)
         self._last_state_mono = now
@@ -243,56 +267,41 @@ class BridgeNode(Node):
         )
 
     def _update_pose(self, stamp_ns: int, tip: np.ndarray) -> None:
-        g = self._geometry
+        loop = self._loop
         try:
-            fk = forward_kinematics(g, g.home_lengths_m + tip, seed=self._pose)
-            self._pose = fk.pose
+            pose = loop.measured_pose(tip)
         except ForwardKinematicsError as exc:
-            self._fk_failures += 1
-            if self._fk_failures == 1 or self._fk_failures % 1000 == 0:
+            if loop.fk_failures == 1 or loop.fk_failures % 1000 == 0:
                 self.get_logger().error(f'measured pose: {exc}')
             return
         self._pose_pub.publish(
-            m.POSE_LAYOUT.encode(stamp_ns, self._pose.position_m, self._pose.quaternion_xyzw)
+            m.POSE_LAYOUT.encode(stamp_ns, pose.position_m, pose.quaternion_xyzw)
         )
         if hasattr(self._backend, 'set_platform_pose'):
-            self._backend.set_platform_pose(self._pose.position_m, self._pose.rotation)
+            self._backend.set_platform_pose(pose.position_m, pose.rotation)
         if self._true_pose_pub is None or not self._true_pose_pub.get_subscription_count():
             # Nobody reads the true pose (a recorder or a viewer would): skip its forward
-            # kinematics, ~75 us a tick; the next one starts from the last solution.
+            # kinematics; the next one starts from the last solution.
             return
-        true_tip = self._backend.true_tip_position_m()
-        if true_tip is not None:
-            try:
-                fk = forward_kinematics(g, g.home_lengths_m + true_tip, seed=self._true_pose)
-            except ForwardKinematicsError:
-                return
-            self._true_pose = fk.pose
+        true_pose = loop.true_pose()
+        if true_pose is not None:
             self._true_pose_pub.publish(
-                m.POSE_LAYOUT.encode(
-                    stamp_ns, self._true_pose.position_m, self._true_pose.quaternion_xyzw
-                )
+                m.POSE_LAYOUT.encode(stamp_ns, true_pose.position_m, true_pose.quaternion_xyzw)
             )
 
-    def _apply_outputs(self, k: int) -> None:
-        """Outputs for the period starting at tick k: commands of tick k-1, or the hold."""
-        before = self._watchdog.state
-        fault = self._backend.check_faults()
-        if fault:
-            self._watchdog.fault(fault)
-        state = self._watchdog.update(k - 1) if k > 0 else self._watchdog.state
-        if state == WatchdogState.RUNNING:
-            self._backend.apply(self._cmd_current, self._cmd_voltage)
-        else:
-            self._backend.hold()
-            self._held_ticks += 1
-        if state != before:
-            if state == WatchdogState.HOLDING:
-                self.get_logger().error(f'SAFE HOLD: {self._watchdog.reason}')
-            elif state == WatchdogState.RUNNING:
+    def _report(self, transition: Transition | None) -> None:
+        """Log and publish a watchdog state change (the hold at once on /diagnostics)."""
+        if transition is not None:
+            if transition.after == WatchdogState.HOLDING:
+                self.get_logger().error(f'SAFE HOLD: {transition.reason}')
+            elif transition.after == WatchdogState.RUNNING:
                 self.get_logger().info('all limbs commanded: running')
             self._publish_diagnostics()
         self._publish_enabled()
+
+    def hold_for(self, reason: str) -> None:
+        """Hold every limb at once for ``reason`` (the composed container: a node stopped)."""
+        self._report(self._loop.hold_for(reason))
 
     def _publish_enabled(self) -> None:
         enabled = self._watchdog.motion_allowed
@@ -305,65 +314,49 @@ class BridgeNode(Node):
     def _on_command(self, index: int, data: bytes, info: dict) -> None:
         decoded = self._read_command[index](data)
         if decoded is None:  # unreadable, or no effort pair (logged by the reader)
-            self._unknown_stamp += 1
+            self._unreadable += 1
             return
         stamp_ns, current, voltage = decoded
-        tick = self._tick_of(stamp_ns)
-        if tick is None:
-            self._unknown_stamp += 1
+        loop = self._loop
+        # Refused (never applied) if its stamp is unknown or it is not finite: the limb then
+        # stays stale and the watchdog holds all limbs if it persists.
+        tick = loop.command(index, stamp_ns, current, voltage)
+        if tick is None or tick != loop.tick:
             return
-        if not (np.isfinite(current) and np.isfinite(voltage)):
-            # A non-finite command is never applied: the limb stays stale and the watchdog
-            # holds all limbs if it persists.
-            self._unknown_stamp += 1
-            return
-        if tick < self._cmd_tick[index]:
-            return
-        self._cmd_tick[index] = tick
-        self._cmd_current[index] = current
-        self._cmd_voltage[index] = voltage
-        self._watchdog.command_received(index, tick)
         sent_ns = self._tick_sent_ns.get(tick)
-        if sent_ns is not None and tick == self._tick and info.get('received_timestamp'):
-            # Tick start to the command's reception by the middleware (not to its take,
-            # which in real time waits for the next tick).
-            self._latency_s.add((info['received_timestamp'] - sent_ns) * 1e-9)
-        if self._lockstep and tick == self._tick and self._cmd_tick.min() >= self._tick:
+        received_ns = info.get('received_timestamp')
+        if sent_ns is not None and received_ns:
+            # Tick start to the command's reception (by the middleware, or handed over in
+            # this process), not to its take, which in real time waits for the next tick.
+            self._latency_s.add((received_ns - sent_ns) * 1e-9)
+        if self._lockstep and loop.all_commanded:
             self._advance_tick()
 
-    def _tick_of(self, stamp_ns: int) -> int | None:
-        if self._lockstep:
-            tick, rem = divmod(stamp_ns, self._settings.period_ns)
-            return int(tick) if rem == 0 and 0 <= tick <= self._tick else None
-        for k in range(self._tick, max(self._tick - 256, -1), -1):
-            if self._tick_stamp_ns.get(k) == stamp_ns:
-                return k
-        return None
-
     def _lockstep_poll(self) -> None:
-        if self._tick < 0 or self._finished:
+        loop = self._loop
+        if loop.tick < 0 or self._finished:
             return  # not started (lockstep.autostart false, /bridge/start not yet), or ended
         waited = time.monotonic() - self._last_state_mono
         if waited >= self._settings.timeout_s:
-            missing = [int(i) + 1 for i in np.flatnonzero(self._cmd_tick < self._tick)]
+            missing = loop.missing()
             self._lockstep_timeouts += 1
             if self._lockstep_timeouts == 1 or self._lockstep_timeouts % 100 == 0:
                 self.get_logger().warning(
-                    f'lockstep tick {self._tick}: no command from limb(s) {missing} within '
+                    f'lockstep tick {loop.tick}: no command from limb(s) {missing} within '
                     f'{self._settings.timeout_s:g} s; advancing without them'
                 )
             self._advance_tick()
 
     def _on_start(self, _request, response):
-        if self._tick >= 0:
-            response.success, response.message = True, f'already ticking (tick {self._tick})'
+        if self._loop.tick >= 0:
+            response.success, response.message = True, f'already ticking (tick {self._loop.tick})'
         else:
             self._advance_tick()
             response.success, response.message = True, 'started'
         return response
 
     def _on_enable(self, _request, response):
-        ok, reason = self._watchdog.enable(max(self._tick - 1, 0))
+        ok, reason = self._loop.enable()
         response.success = ok
         response.message = reason
         # (rclpy fixes a call site's severity at its first call: one call per severity.)
@@ -374,10 +367,23 @@ class BridgeNode(Node):
         self._publish_enabled()
         return response
 
+    def _on_hold(self, _request, response):
+        """Operator stop: every limb holds now, latched until ``/bridge/enable``."""
+        already = self._watchdog.state == WatchdogState.HOLDING
+        if not already:
+            self.hold_for(OPERATOR_HOLD_REASON)
+        response.success = True
+        response.message = (
+            f'already holding ({self._watchdog.reason})' if already else 'holding: operator'
+        )
+        self.get_logger().warning(f'hold requested: {response.message}')
+        return response
+
     # ---- diagnostics ---------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
         wd = self._watchdog
+        loop = self._loop
         level = {
             WatchdogState.RUNNING: DiagnosticStatus.OK,
             WatchdogState.WAITING: DiagnosticStatus.WARN,
@@ -389,26 +395,29 @@ class BridgeNode(Node):
             WatchdogState.HOLDING: f'SAFE HOLD: {wd.reason}',
         }[wd.state]
         latency = self._latency_s
+        pose = loop.pose
         values = {
             'state': wd.state,
-            'tick': self._tick,
+            'tick': loop.tick,
             'mode': 'lockstep' if self._lockstep else 'real time',
             'backend': self._settings.backend,
+            'rate_hz': self._settings.rate_hz,
             **self._period.summary(),
-            'ticks_commands_on_time': self._on_time,
-            'ticks_commands_late': self._late,
-            'ticks_held': self._held_ticks,
+            'ticks_commands_on_time': loop.on_time,
+            'ticks_commands_late': loop.late,
+            'ticks_held': loop.held_ticks,
             'command_latency_p50_us': latency.percentile(50) * 1e6,
             'command_latency_p99_us': latency.percentile(99) * 1e6,
-            'command_age_periods': np.maximum(wd.age_ticks(max(self._tick, 0)), 0).tolist(),
+            'command_age_periods': [max(a, 0) for a in wd.age_ticks(max(loop.tick, 0))],
             'holds': wd.hold_count,
-            'rejected_commands': self._unknown_stamp,
+            'rejected_commands': loop.refused_commands + self._unreadable,
             'commands_deserialised_by_rclpy': sum(r.deserialised for r in self._read_command),
             'lockstep_timeouts': self._lockstep_timeouts,
             # lockstep.end_s reached, with the six commands of the last tick (or a timeout)
             'lockstep_finished': self._finished,
-            'fk_failures': self._fk_failures,
-            'pose_position_m': self._pose.position_m.tolist(),
+            'fk_failures': loop.fk_failures,
+            'pose_position_m': pose.position_m.tolist(),
+            **self._overload.summary(),
             **self._backend.diagnostics(),
         }
         array = DiagnosticArray()
@@ -418,16 +427,16 @@ class BridgeNode(Node):
         self._diag_pub.publish(array)
 
     def _publish_markers(self) -> None:
-        stamp = m.ns_to_stamp(self._tick_stamp_ns.get(self._tick, 0))
+        stamp = m.ns_to_stamp(self._loop.stamp_ns)
         self._markers_pub.publish(
-            platform_markers(self._geometry, self._pose, stamp, self._watchdog.motion_allowed)
+            platform_markers(self._geometry, self._loop.pose, stamp, self._watchdog.motion_allowed)
         )
 
     def safe_stop(self) -> None:
         """Hold every limb and release the back-end (called before the node is destroyed)."""
         self._backend.hold()
         self._backend.close()
-        self.get_logger().info(f'bridge stopped at tick {self._tick}: all limbs held')
+        self.get_logger().info(f'bridge stopped at tick {self._loop.tick}: all limbs held')
 
 
 def _shutdown(nodes) -> None:

@@ -126,7 +126,17 @@ class _Template:
 
 
 class _Layout:
-    """What every fixed layout shares: the template and the shape check."""
+    """What every fixed layout shares: the template and the shape check.
+
+    The last message decoded is remembered, by identity: in a composed process one state
+    message is handed, as the same bytes object, to the seven nodes that read it
+    (:mod:`smc_stewart.nodes.intra_process`), and only the first of them decodes it. (The
+    result is not stored on the bytes: its arrays are views of them, and that cycle would
+    leave every message to the garbage collector.)
+    """
+
+    _last_data: bytes | None = None
+    _last_decoded = None
 
     _template: bytes
     _blocks: tuple[tuple[int, int], ...]
@@ -162,6 +172,10 @@ class _Layout:
         # Padding bytes carry no information: a sender may leave them non-zero.
         return all(data[begin:end] == template[begin:end] for begin, end in self._constants)
 
+    def _remember(self, data: bytes, decoded):
+        self._last_data, self._last_decoded = data, decoded
+        return decoded
+
     def _new(self, stamp_ns: int) -> bytearray:
         out = bytearray(self._template)
         sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
@@ -179,9 +193,7 @@ class _Layout:
 
 
 def _put_doubles(out: bytearray, offset: int | None, count: int, values, what: str) -> None:
-    if values is None:
-        values = ()
-    array = np.asarray(values, dtype=_DOUBLE)
+    array = np.asarray(() if values is None else values, dtype=_DOUBLE)
     if array.shape != (count,):
         raise ValueError(f'{what}: expected {count} values, got shape {array.shape}')
     if count:
@@ -249,13 +261,15 @@ class JointStateLayout(_Layout):
 
     def decode(self, data: bytes) -> JointStateSample | None:
         """Stamp and sequences of ``data``, or None if it does not have this layout."""
+        if data is self._last_data:
+            return self._last_decoded
         if not self.matches(data):
             return None
         pos, vel, eff = (
             _get_doubles(data, offset, count)
             for offset, count in zip(self._offsets, self.counts, strict=True)
         )
-        return JointStateSample(self._stamp_of(data), pos, vel, eff)
+        return self._remember(data, JointStateSample(self._stamp_of(data), pos, vel, eff))
 
 
 class PoseStampedLayout(_Layout):
@@ -281,10 +295,12 @@ class PoseStampedLayout(_Layout):
         return bytes(out)
 
     def decode(self, data: bytes) -> PoseSample | None:
+        if data is self._last_data:
+            return self._last_decoded
         if not self.matches(data):
             return None
         pose = _get_doubles(data, self._pose_offset, 7)
-        return PoseSample(self._stamp_of(data), pose[:3], pose[3:])
+        return self._remember(data, PoseSample(self._stamp_of(data), pose[:3], pose[3:]))
 
 
 class ClockLayout(_Layout):

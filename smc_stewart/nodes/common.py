@@ -24,10 +24,43 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from smc_stewart.core.params import ConfigError, load_params
+from smc_stewart.nodes import intra_process
 
 # Parameters that may change while the node runs; everything else is fixed at start because
 # it sizes or parametrises core objects (a live change would be silently ignored otherwise).
 RUNTIME_PARAMETERS: frozenset[str] = frozenset()
+
+
+class GraphNode(Node):
+    """A node of this package: an rclpy ``Node`` whose publishers and subscriptions join the
+    process's intra-process delivery when the composed container installed it
+    (:mod:`smc_stewart.nodes.intra_process`), as rclcpp nodes with
+    ``use_intra_process_comms`` do. Without it (one node per process) it is a plain Node.
+    """
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        publisher = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        manager = intra_process.manager_for(self.context)
+        return publisher if manager is None else manager.add_publisher(publisher)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        subscription = super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        manager = intra_process.manager_for(self.context)
+        if manager is not None:
+            manager.add_subscription(self, subscription)
+        return subscription
+
+    def destroy_publisher(self, publisher) -> bool:
+        if isinstance(publisher, intra_process.IntraProcessPublisher):
+            publisher.destroy()
+            publisher = publisher.publisher
+        return super().destroy_publisher(publisher)
+
+    def destroy_subscription(self, subscription) -> bool:
+        manager = intra_process.manager_for(self.context)
+        if manager is not None:
+            manager.remove_subscription(subscription)
+        return super().destroy_subscription(subscription)
 
 
 def declare_params(
@@ -92,12 +125,12 @@ EXECUTOR_ENV = 'SMC_STEWART_EXECUTOR'
 EXECUTORS = ('tick', 'single_threaded', 'events')
 
 
-def make_executor():
-    """The executor of every node process: :class:`TickExecutor` unless the environment says
-    ``SMC_STEWART_EXECUTOR=single_threaded`` (rclpy's own) or ``events`` (rclpy's
-    experimental ``EventsExecutor``, spun from the main thread), for comparison. With rclpy
-    7.1.6 the graph does not run on ``events`` (README, "Real-time loop"): it is there to
-    re-test a later rclpy."""
+def make_executor(**tick_options):
+    """The executor of every node process: :class:`TickExecutor` (with ``tick_options``)
+    unless the environment says ``SMC_STEWART_EXECUTOR=single_threaded`` (rclpy's own) or
+    ``events`` (rclpy's experimental ``EventsExecutor``, spun from the main thread), for
+    comparison. With rclpy 7.1.6 the graph does not run on ``events`` (docs/realtime.md): it
+    is there to re-test a later rclpy. Intra-process delivery needs the TickExecutor."""
     choice = os.environ.get(EXECUTOR_ENV, 'tick') or 'tick'
     if choice not in EXECUTORS:
         raise ConfigError(f'{EXECUTOR_ENV}={choice!r}: expected one of {EXECUTORS}')
@@ -109,7 +142,7 @@ def make_executor():
         return EventsExecutor()
     from smc_stewart.nodes.tick_executor import TickExecutor
 
-    return TickExecutor()
+    return TickExecutor(**tick_options)
 
 
 _SIGINT_SEEN = threading.Event()
@@ -170,10 +203,20 @@ def init_ros(args: Sequence[str]) -> bool:
     return True
 
 
+class RunState:
+    """What a node's fault handler may set for :func:`run_nodes`: the process's exit code."""
+
+    def __init__(self) -> None:
+        self.exit_code = 0
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     argv: Sequence[str] | None = None,
     on_shutdown: Callable[[list[Node]], None] | None = None,
+    *,
+    intra_process_delivery: bool = False,
+    on_node_fault: Callable[[list[Node], Node, str, RunState], None] | None = None,
 ) -> int:
     """The ros2/demos main() shape for one or several nodes on one executor.
 
@@ -182,18 +225,38 @@ def run_nodes(
     (the bridge uses it to put the drives in a safe hold first) and no further signal can
     cut it short. A :class:`ConfigError` at start is printed as one line and gives exit
     code 2.
+
+    ``intra_process_delivery``: the nodes hand messages to each other directly
+    (:mod:`smc_stewart.nodes.intra_process`; the caller has set the participant profile
+    before this). ``on_node_fault(nodes, node, reason, state)``: a callback of ``node``
+    raised; the executor has stopped that node, the handler decides for the rest (and may
+    set ``state.exit_code``). Without it, an exception ends the process.
+
+    Before the loop runs, the objects built at start-up are moved out of the garbage
+    collector's reach (:func:`prepare_loop`), so a collection never walks them mid-loop.
     """
     if not init_ros(sys.argv if argv is None else argv):  # argv[0] is the program
         return 0
     nodes: list[Node] = []
     executor = None
+    state = RunState()
     code = 0
+    context = rclpy.get_default_context()
     try:
-        executor = make_executor()
+        if intra_process_delivery:
+            intra_process.install(context)
+        options = {}
+        if on_node_fault is not None:
+            options = {
+                'isolate_faults': True,
+                'on_node_fault': lambda node, reason: on_node_fault(nodes, node, reason, state),
+            }
+        executor = make_executor(**options)
         for factory in factories:
             node = factory()
             nodes.append(node)
             executor.add_node(node)
+        prepare_loop()
         executor.spin()
     except ExternalShutdownException:  # Ctrl-C / SIGTERM during the spin
         pass
@@ -215,7 +278,53 @@ def run_nodes(
             if executor is not None:
                 executor.shutdown()
             rclpy.try_shutdown()
-    return code
+            intra_process.uninstall(context)
+    return code or state.exit_code
+
+
+PR_SET_TIMERSLACK = 29  # prctl(2) option: this thread's timer slack (ns)
+
+
+def realtime_scheduling(priority: int) -> str:
+    """Real-time settings of this process, before its threads start (rclpy.init): timer slack
+    1 ns (the kernel's default 50 us lets a timer wake that much late) and, if ``priority``
+    > 0, ``SCHED_FIFO`` at that priority (as ros2_control's node; needs root or
+    CAP_SYS_NICE). Threads created afterwards inherit both. A sentence saying what took
+    effect (and why not, if the priority was refused), for the log.
+    """
+    import ctypes
+
+    done = []
+    if sys.platform.startswith('linux'):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0:
+            done.append('timer slack 1 ns')
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            done.append(f'SCHED_FIFO priority {priority}')
+        except (PermissionError, OSError, AttributeError) as exc:
+            done.append(f'SCHED_FIFO priority {priority} refused ({exc}): normal scheduling')
+    return ', '.join(done) or 'no real-time settings available on this system'
+
+
+def prepare_loop() -> None:
+    """Start-up is over: the kernels ready, and what start-up built frozen out of the garbage
+    collector's generations.
+
+    A full collection walks every tracked object: after the imports (rclpy, numpy, scipy,
+    numba, python-control) that is a few hundred thousand, tens of milliseconds at a time,
+    which at 1 kHz is tens of missed periods. ``gc.freeze()`` moves everything alive now to a
+    permanent generation that collections skip; the loop itself allocates little that
+    lives, so the young generations stay small and cheap (see docs/realtime.md).
+    """
+    import gc
+
+    from smc_stewart.core import compiled
+
+    compiled.warm_up(only_loaded=True)  # the kernels in use, compiled before the loop runs
+    gc.collect()
+    gc.freeze()
 
 
 def parse_node_args(

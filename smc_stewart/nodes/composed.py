@@ -1,7 +1,19 @@
 """The whole graph in one process: bridge, trajectory and six limb controllers on one executor.
 
 As ros2/examples' ``composed.py``: the node classes know nothing of each other and are the
-same ones that run as separate processes; only the executor is shared.
+same ones that run as separate processes; only the executor (and the process) is shared.
+This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart graph``):
+
+- Intra-process delivery (:mod:`smc_stewart.nodes.intra_process`, default on): the nodes hand
+  their messages to each other directly, in the same executor turn, as rclcpp's
+  ``use_intra_process_comms`` does; DDS carries only what a subscriber outside the process
+  (a recorder, ``ros2 topic echo``, a node on another host) is matched for, and that
+  subscriber gets every message. ``--intra-process off`` (or ``SMC_STEWART_INTRA_PROCESS=off``)
+  sends every message through DDS, as separate processes do, for comparison.
+- A node whose callback raises is stopped alone: the executor logs the error naming it and
+  the bridge holds every limb at once, naming the node (a stopped controller would in any
+  case go stale and trip the watchdog). If the bridge itself raised, its limbs are put in
+  the hold and the process exits with code 1: nothing would tick any more.
 """
 
 from __future__ import annotations
@@ -9,23 +21,83 @@ from __future__ import annotations
 import sys
 from functools import partial
 
+import rclpy
+
+from smc_stewart.nodes import intra_process
 from smc_stewart.nodes.bridge import BridgeNode
 from smc_stewart.nodes.bridge import _shutdown as bridge_shutdown
-from smc_stewart.nodes.common import parse_node_args, run_nodes
+from smc_stewart.nodes.common import RunState, parse_node_args, realtime_scheduling, run_nodes
 from smc_stewart.nodes.limb_controller import LimbControllerNode
 from smc_stewart.nodes.messages import N_LIMBS
 from smc_stewart.nodes.trajectory import TrajectoryNode
 
+EXIT_BRIDGE_FAILED = 1
+# SCHED_FIFO priority of the container (0: normal scheduling); see realtime_scheduling.
+REALTIME_PRIORITY = 0
+
+
+def _add_arguments(parser) -> None:
+    parser.add_argument(
+        '--intra-process',
+        choices=('on', 'off'),
+        default=None,
+        help='hand messages between the nodes of this process directly (default: on, or '
+        f'${intra_process.INTRA_PROCESS_ENV})',
+    )
+    parser.add_argument(
+        '--realtime-priority',
+        type=int,
+        default=REALTIME_PRIORITY,
+        metavar='N',
+        help='run the process with SCHED_FIFO at priority N (1-99; 0: normal scheduling; '
+        f'default {REALTIME_PRIORITY}, if the system allows it)',
+    )
+
+
+def on_node_fault(nodes, node, reason: str, state: RunState) -> None:
+    """The container's answer to a node whose callback raised (module docstring)."""
+    bridge = next((n for n in nodes if isinstance(n, BridgeNode)), None)
+    name = node.get_name()
+    if node is bridge or bridge is None:
+        if bridge is not None:
+            bridge.safe_stop()
+        state.exit_code = EXIT_BRIDGE_FAILED
+        rclpy.try_shutdown()
+        return
+    bridge.hold_for(f'node {name} stopped: {reason}')
+
 
 def main(argv=None) -> int:
-    args = parse_node_args(
+    args, options = parse_node_args(
         'smc_stewart_composed',
-        'bridge + trajectory + 6 limb controllers on one executor in one process',
+        'bridge + trajectory + 6 limb controllers on one executor in one process, with '
+        'intra-process delivery',
         argv,
+        add_arguments=_add_arguments,
     )
+    if not 0 <= options.realtime_priority <= 99:
+        print('smc_stewart_composed: --realtime-priority must be 0..99', file=sys.stderr)
+        return 2
+    scheduling = realtime_scheduling(options.realtime_priority)
+    delivery = intra_process.intra_process_enabled(options.intra_process)
+    if delivery and intra_process.participant_profile() is None:
+        print(
+            f'smc_stewart_composed: ${intra_process.PROFILES_ENV} is set to a profile without '
+            'fastdds.ignore_local_endpoints: intra-process delivery off (every message goes '
+            'through DDS)',
+            file=sys.stderr,
+        )
+        delivery = False
+    print(f'smc_stewart_composed: {scheduling}', file=sys.stderr)
     factories = [BridgeNode, TrajectoryNode]
     factories += [partial(LimbControllerNode, limb=i) for i in range(1, N_LIMBS + 1)]
-    return run_nodes(factories, args, on_shutdown=bridge_shutdown)
+    return run_nodes(
+        factories,
+        args,
+        on_shutdown=bridge_shutdown,
+        intra_process_delivery=delivery,
+        on_node_fault=on_node_fault,
+    )
 
 
 if __name__ == '__main__':

@@ -1,72 +1,60 @@
 """The ``limb_controller`` node: the dual-stage SMC with observers for one limb (param ``limb``).
 
 Wraps one core controller (``smc_stewart.core.dual_stage.make_limb_controller``, the
-thesis's scheme 5.4 with the SMC law 2.15/4.6 and the observers 4.2-4.9). Per sample of
-``/limbs/state`` (stamp t_k) it takes the limb's reference for t_k from ``/limbs/reference``,
-steps the law once and publishes ``/limb_<i>/command`` stamped t_k (motor current A, piezo
-voltage V in ``effort``).
+thesis's scheme 5.4 with the SMC law 2.15/4.6 and the observers 4.2-4.9) in its per-sample
+policy (:class:`smc_stewart.core.limb_loop.LimbLoop`: reference matching, stale samples, hold
+detection and bumpless restart). Per sample of ``/limbs/state`` (stamp t_k) it hands the
+limb's reference and sample to the loop and publishes what it answers on
+``/limb_<i>/command``, stamped t_k (motor current A, piezo voltage V in ``effort``).
 
-Lockstep: the command for t_k is computed only when both the state and the reference of
-t_k are here, whichever arrives second. Real time: the newest reference is used, and a state
-sample older than ``stale_sample_periods`` on arrival is dropped (its command would act on
-the past); a second's worth of samples dropped in a row is logged as a warning, since the
-limb then gets no command at all. A sample is never stepped twice.
-
-Hold detection: the state message reports the outputs in force; when they differ from this
-node's last command the limb was held (or the drive was waiting), so the law restarts
-bumpless from the applied outputs instead of winding up. The restart and the step that
-follows cost about twice a plain step; a sustained hold does not need them every sample. In
-a hold the law restarts on the first sample and then once every ``HOLD_RESTART_SAMPLES``;
-in between the node answers each sample with the outputs in force (a command equal to the
-hold, so the bridge's watchdog sees the limb alive, and applying it is bumpless). It cannot
-tell an applied echo from the hold, so it never steps the law on top of one: the next
-restart starts from those outputs. After a re-enable the limb therefore keeps the hold
-outputs for at most ``HOLD_RESTART_SAMPLES`` periods, then the restarted law takes over.
-The start (no command yet) is a one-sample hold: the law restarts at the first sample and
-runs from the second, as without echoes.
+``/limbs/reference`` normally arrives before the sample it belongs to: it is polled when the
+state comes (one wake-up per tick, not two), and waited on only while a lockstep sample waits
+for the reference of its stamp.
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from smc_stewart.core.dual_stage import MODE_NAMES, make_limb_controller
+from smc_stewart.core.limb_loop import HOLD_RESTART_SAMPLES, LimbLoop, LimbLoopSettings
 from smc_stewart.core.loop_timing import SampleWindow
 from smc_stewart.core.params import require_float, require_int, require_str
 from smc_stewart.nodes import messages as m
-from smc_stewart.nodes.common import declare_params, parse_node_args, poll_sim_clock, run_nodes
+from smc_stewart.nodes.common import (
+    GraphNode,
+    declare_params,
+    parse_node_args,
+    poll_sim_clock,
+    run_nodes,
+)
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
+__all__ = ['HOLD_RESTART_SAMPLES', 'LimbControllerNode', 'main']
+
 DEFAULT_FILES = ('system', 'platform', 'limb', 'controller')
-REFERENCE_BUFFER = 64  # references kept by stamp (lockstep look-up)
-# In a sustained hold the law restarts once per this many samples; the samples in between are
-# answered with the outputs in force (module docstring).
-HOLD_RESTART_SAMPLES = 10
 
 
 def _validate(params: dict) -> None:
+    from smc_stewart.core import compiled
     from smc_stewart.core.design import check_stable
 
     require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
-    mode = require_str(params, 'mode', choices=MODE_NAMES)
-    rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
+    require_str(params, 'mode', choices=MODE_NAMES)
     require_float(params, 'diagnostics_period_s', min_value=0.01)
-    require_float(params, 'reference_timeout_s', min_value=0.0)
-    require_int(params, 'stale_sample_periods', min_value=1)
-    # Refuse gains that are unstable at this rate (UnstableGains names the loop).
-    del mode  # every mode shares the same designed loops
-    check_stable(params, rate_hz)
+    settings = LimbLoopSettings.from_params(params)
+    compiled.implementation(params)
+    # Refuse gains that are unstable at this rate (UnstableGains names the loop and says how
+    # to synthesize gains for it); every mode shares the same designed loops.
+    check_stable(params, settings.rate_hz)
 
 
-class LimbControllerNode(Node):
+class LimbControllerNode(GraphNode):
     """One limb's controller; ``limb`` and ``mode`` are parameters."""
 
     def __init__(self, limb: int | None = None, **kwargs) -> None:
@@ -79,29 +67,13 @@ class LimbControllerNode(Node):
         self.limb = require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
         self.index = self.limb - 1
         self.mode = require_str(params, 'mode', choices=MODE_NAMES)
-        rate_hz = require_float(params, 'rate_hz')
+        settings = LimbLoopSettings.from_params(params)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._law = make_limb_controller(params, n_limbs=1, period_s=1.0 / rate_hz, mode=self.mode)
-        self._reference_timeout_s = require_float(params, 'reference_timeout_s')
-        self._stale_sample_ns = int(
-            require_int(params, 'stale_sample_periods', min_value=1) * 1e9 / rate_hz
+        law = make_limb_controller(
+            params, n_limbs=1, period_s=1.0 / settings.rate_hz, mode=self.mode
         )
-        self._stale_samples = 0
-        self._stale_in_a_row = 0  # consecutive samples dropped as stale (the warning's count)
-        self._stale_warn_every = max(1, int(rate_hz))  # a second of samples
-
-        self._refs: OrderedDict[int, tuple[float, float]] = OrderedDict()
-        self._latest_ref: tuple[float, float] | None = None
-        self._latest_ref_mono = 0.0
-        self._pending_state: tuple[int, float, float, float, float] | None = None
-        self._last_stamp_ns: int | None = None
-        self._last_command = (np.nan, np.nan)
-        self._last_command_from_law = False  # False: the last command echoed the hold
-        self._samples_not_applied = 0  # consecutive samples whose outputs were not the law's
-        self._restarts = 0
-        self._hold_echoes = 0
-        self._steps = 0
-        self._stale_reference = 0
+        self._loop = LimbLoop(law, settings, self._lockstep)
+        self._law = law
         self._compute_s = SampleWindow(2048)
 
         qos = m.CONTROL_QOS
@@ -112,9 +84,6 @@ class LimbControllerNode(Node):
         logger = self.get_logger()
         self._read_reference = m.reference_reader(logger)
         self._read_state = m.state_reader(logger)
-        # The reference of a sample normally arrives before the sample: it is polled when the
-        # state comes (one wake-up per tick, not two), and waited on only while a state waits
-        # for the reference of its stamp (lockstep).
         self._ref_sub = self.create_subscription(
             JointState, m.LIMBS_REFERENCE, self._on_reference, qos, raw=True
         )
@@ -127,30 +96,27 @@ class LimbControllerNode(Node):
             period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         self.get_logger().info(
-            f'limb {self.limb}: mode {self.mode}, {rate_hz:g} Hz'
-            f'{", lockstep" if self._lockstep else ""}'
+            f'limb {self.limb}: mode {self.mode}, {settings.rate_hz:g} Hz'
+            f'{", lockstep" if self._lockstep else ""}, core {type(law).__name__}'
         )
 
     # ---- inputs ---------------------------------------------------------------------------
+
+    def _now_ns(self) -> int:
+        """The graph clock for sample ages: real time is the system clock (ROS time without
+        ``use_sim_time``), read without building an rclpy Time; lockstep never needs it."""
+        return 0 if self._lockstep else time.time_ns()
 
     def _on_reference(self, data: bytes) -> None:
         decoded = self._read_reference(data)
         if decoded is None:
             return
         stamp_ns, pos, vel = decoded
-        ref = (float(pos[self.index]), float(vel[self.index]))
-        if not (np.isfinite(ref[0]) and np.isfinite(ref[1])):
-            return
-        self._refs[stamp_ns] = ref
-        while len(self._refs) > REFERENCE_BUFFER:
-            self._refs.popitem(last=False)
-        self._latest_ref = ref
-        self._latest_ref_mono = time.monotonic()
-        pending = self._pending_state
-        if pending is not None and pending[0] == stamp_ns:
-            self._pending_state = None
-            set_polled(self._ref_sub)
-            self._compute(pending, ref)
+        i = self.index
+        command = self._loop.on_reference(stamp_ns, float(pos[i]), float(vel[i]), self._now_ns())
+        if command is not None:
+            set_polled(self._ref_sub)  # the waiting sample is answered
+            self._send(command)
 
     def _on_state(self, data: bytes) -> None:
         decoded = self._read_state(data)
@@ -158,96 +124,50 @@ class LimbControllerNode(Node):
             return
         take_pending(self._ref_sub)  # the references that arrived since the last sample
         stamp_ns, macro, tip, effort = decoded
-        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
-            return  # a sample that is not newer than the last one computed: never step twice
-        if not self._lockstep:
-            age_ns = self.get_clock().now().nanoseconds - stamp_ns
-            if age_ns > self._stale_sample_ns:
-                # Real time: a sample older than this is from a backlog (this process fell
-                # behind); computing on it would only send a command for the past. Drop it
-                # and answer the newest sample instead.
-                self._stale_samples += 1
-                self._stale_in_a_row += 1
-                if self._stale_in_a_row % self._stale_warn_every == 0:
-                    self._warn_stale(age_ns)  # a second of samples dropped: say so, once a second
-                return
-            self._stale_in_a_row = 0
-        sample = (
-            stamp_ns,
-            float(macro[self.index]),
-            float(tip[self.index]),
-            float(effort[self.index, 0]),
-            float(effort[self.index, 1]),
-        )
-        ref = self._refs.get(stamp_ns)
-        if ref is None and not self._lockstep and self._latest_ref is not None:
-            ref = self._latest_ref
-            if time.monotonic() - self._latest_ref_mono > self._reference_timeout_s:
-                self._stale_reference += 1
-        if ref is None:
-            self._pending_state = sample  # computed when the reference of this stamp arrives
-            if self._lockstep:
-                set_polled(self._ref_sub, False)  # so wait for it (real time: the next sample)
-            return
-        self._compute(sample, ref)
-
-    def _warn_stale(self, age_ns: int) -> None:
-        """Say why no command comes while every sample arrives too old (sustained overload)."""
-        self.get_logger().warning(
-            f'limb {self.limb}: {self._stale_in_a_row} state samples in a row arrived older '
-            f'than stale_sample_periods ({self._stale_sample_ns / 1e6:g} ms; this one '
-            f'{age_ns / 1e6:.2f} ms) and were dropped: this process cannot keep up with the '
-            'loop rate, and the bridge holds the limbs while no command comes'
-        )
-
-    # ---- the law --------------------------------------------------------------------------
-
-    def _compute(self, sample, ref) -> None:
-        stamp_ns, macro, tip, applied_current, applied_voltage = sample
+        i = self.index
+        loop = self._loop
         start = time.perf_counter()
-        applied = (applied_current, applied_voltage)
-        if applied == self._last_command and self._last_command_from_law:
-            self._samples_not_applied = 0
-        else:
-            # Not the law's outputs (hold, waiting, first tick, or an echo of the hold).
-            self._samples_not_applied += 1
-            if (self._samples_not_applied - 1) % HOLD_RESTART_SAMPLES:
-                self._send(stamp_ns, applied, from_law=False)
-                self._hold_echoes += 1
-                return
-            # Restart from what acts on the limb.
-            self._law.reset(
-                current_a=applied_current,
-                voltage_v=applied_voltage,
-                macro_position_m=macro,
-                tip_position_m=tip,
-            )
-            self._restarts += 1
-        current, voltage = self._law.step(
-            np.array([ref[0]]), np.array([ref[1]]), np.array([macro]), np.array([tip])
+        command = loop.on_sample(
+            stamp_ns,
+            float(macro[i]),
+            float(tip[i]),
+            float(effort[i, 0]),
+            float(effort[i, 1]),
+            self._now_ns(),
         )
-        self._steps += 1
-        self._send(stamp_ns, (float(current[0]), float(voltage[0])), from_law=True)
-        self._compute_s.add(time.perf_counter() - start)
+        if command is not None:
+            self._send(command)
+            if command.from_law:
+                self._compute_s.add(time.perf_counter() - start)
+        elif loop.waiting_for_reference:
+            set_polled(self._ref_sub, False)  # lockstep: wake on the reference of this stamp
+        else:
+            warning = loop.stale_warning
+            if warning:
+                self.get_logger().warning(f'limb {self.limb}: {warning}')
 
-    def _send(self, stamp_ns: int, outputs: tuple[float, float], from_law: bool) -> None:
-        """Publish the command (current A, voltage V) answering the sample of ``stamp_ns``."""
-        self._cmd_pub.publish(self._cmd_layout.encode(stamp_ns, effort=outputs))
-        self._last_command = outputs
-        self._last_command_from_law = from_law
-        self._last_stamp_ns = stamp_ns
+    def _send(self, command) -> None:
+        """Publish the command (current A, voltage V) answering the sample of its stamp."""
+        self._cmd_pub.publish(
+            self._cmd_layout.encode(command.stamp_ns, effort=(command.current_a, command.voltage_v))
+        )
 
     # ---- diagnostics ---------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
+        loop = self._loop
+        error_rms_m, error_max_m, _ = loop.tracking_error()
         values = {
             'limb': self.limb,
             'mode': self.mode,
-            'steps': self._steps,
-            'restarts_after_hold': self._restarts,
-            'hold_samples_echoed': self._hold_echoes,
-            'stale_reference_ticks': self._stale_reference,
-            'stale_samples_dropped': self._stale_samples,
+            'steps': loop.steps,
+            # Since the last report, by the tip sensor: r - tip of the samples the law answered.
+            'tracking_error_rms_m': error_rms_m,
+            'tracking_error_max_m': error_max_m,
+            'restarts_after_hold': loop.restarts,
+            'hold_samples_echoed': loop.hold_echoes,
+            'stale_reference_ticks': loop.stale_reference,
+            'stale_samples_dropped': loop.stale_samples,
             'inputs_deserialised_by_rclpy': (
                 self._read_state.deserialised + self._read_reference.deserialised
             ),
@@ -259,9 +179,9 @@ class LimbControllerNode(Node):
             values[key] = value
         level = DiagnosticStatus.OK
         message = 'running'
-        if self._steps == 0:
+        if loop.steps == 0:
             level, message = DiagnosticStatus.WARN, 'no state/reference received yet'
-        elif self._stale_reference:
+        elif loop.stale_reference:
             level, message = DiagnosticStatus.WARN, 'reference stream late'
         array = DiagnosticArray()
         self._refresh_clock()

@@ -23,6 +23,8 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from smc_stewart.bag import schemas
+from smc_stewart.bag.errors import BagError
 from smc_stewart.nodes import cdr
 
 N_LIMBS = 6
@@ -43,6 +45,7 @@ SETPOINT_STATUS = '/platform/setpoint_status'  # DiagnosticStatus: verdict on ea
 ENABLED = '/platform/enabled'  # std_msgs/Bool, latched: False while the bridge holds
 POSE_TRUE = '/sim/platform/pose'  # sim back-end only: FK of the true (noise-free) limb lengths
 ENABLE_SERVICE = '/bridge/enable'  # std_srvs/Trigger: explicit re-enable after a safe hold
+HOLD_SERVICE = '/bridge/hold'  # std_srvs/Trigger: operator stop, latched hold (reason "operator")
 START_SERVICE = '/bridge/start'  # std_srvs/Trigger: start lockstep ticking (autostart false)
 
 
@@ -289,6 +292,14 @@ def pose_reader(topic: str, logger) -> RawReader:
 def clock_reader(logger) -> RawReader:
     """``/clock`` -> its time in ns."""
     return RawReader(CLOCK, CLOCK_LAYOUT, ClockMsg, int, lambda msg: stamp_to_ns(msg.clock), logger)
+
+
+def leading_stamp_ns(data: bytes) -> int | None:
+    """The header stamp (ns) of raw CDR bytes of a stamped message, or None if too short."""
+    try:
+        return schemas.leading_stamp_ns(data)
+    except BagError:
+        return None
 
 
 def diagnostic_status(

@@ -40,7 +40,7 @@ from smc_stewart.bag.schemas import has_leading_stamp, leading_stamp_ns, message
 from smc_stewart.bag.writer import BagWriter, WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
-from smc_stewart.nodes.common import bounded_teardown, parse_node_args
+from smc_stewart.nodes.common import GraphNode, bounded_teardown, parse_node_args
 from smc_stewart.nodes.tick_executor import TickExecutor
 
 __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
@@ -70,7 +70,7 @@ def _declare_bag_params(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
     return values
 
 
-class RecorderNode(Node):
+class RecorderNode(GraphNode):
     """Subscribes (raw) to the selected topics and writes every message to a bag.
 
     Parameters

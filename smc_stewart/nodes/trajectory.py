@@ -7,9 +7,13 @@ refused with the reason logged, published on ``/platform/setpoint_status`` (for
 ``/platform/pose_reference`` and ``/limbs/reference`` (elongations from home, m, and their
 rates, m/s, for ``limb_1`` .. ``limb_6``).
 
-Timing: real time on a steady-clock timer at ``rate_hz`` (stamps from the node clock);
-lockstep (``use_sim_time``) on ``/clock``: at tick t_k the reference for t_{k+1} is published,
-so it is waiting at the controllers when the bridge's sample of t_{k+1} arrives.
+Timing, the same in real time and lockstep: the trajectory ticks on the bridge's samples
+(``/limbs/state``; only their stamps are read). At the sample of t_k it publishes the reference
+for t_{k+1} = t_k + one period (and, first, the one for t_k itself if it has not published it
+yet: the very first sample, or one after a gap), so the reference of every sample is waiting
+at the controllers when the sample arrives and they step on the reference of the very instant
+they sample, without extrapolation (the bridge stamps its samples on the grid of whole
+periods, also in real time).
 
 After a safe hold (``/platform/enabled`` going false after it was true) the plan and the
 schedule are dropped and the reference is re-seeded at the measured pose, on entry and on
@@ -26,8 +30,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
@@ -36,7 +38,7 @@ from smc_stewart.core.loop_timing import PeriodMonitor
 from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
 from smc_stewart.core.params import require_float
 from smc_stewart.nodes import messages as m
-from smc_stewart.nodes.common import declare_params, parse_node_args, run_nodes
+from smc_stewart.nodes.common import GraphNode, declare_params, parse_node_args, run_nodes
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'trajectory')
@@ -49,7 +51,7 @@ def _validate(params: dict) -> None:
     require_float(params, 'diagnostics_period_s', min_value=0.01)
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(GraphNode):
     """Plans moves and publishes the references of every tick."""
 
     def __init__(self, **kwargs) -> None:
@@ -61,7 +63,7 @@ class TrajectoryNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._geometry = self._planner.geometry
         self._monitor = PeriodMonitor(1.0 / rate_hz)
-        self._last_clock_ns: int | None = None
+        self._last_reference_ns: int | None = None  # stamp of the newest reference published
         self._measured_pose: bytes | None = None  # raw CDR of the newest /platform/pose
         self._enabled_seen = False
         self._held = False
@@ -78,7 +80,6 @@ class TrajectoryNode(Node):
         # Per-tick inputs as raw CDR: decoded only when needed, without rclpy message objects.
         logger = self.get_logger()
         self._read_pose = m.pose_reader(m.POSE_MEASURED, logger)
-        self._read_clock = m.clock_reader(logger)
         # Needed only to re-seed after a safe hold: polled then (tick_executor.set_polled),
         # so the thousand poses a second never wake this process.
         self._pose_sub = self.create_subscription(
@@ -87,11 +88,8 @@ class TrajectoryNode(Node):
         set_polled(self._pose_sub)
         self.create_subscription(Bool, m.ENABLED, self._on_enabled, m.LATCHED_QOS)
 
+        self.create_subscription(JointState, m.LIMBS_STATE, self._on_sample, qos, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if self._lockstep:
-            self.create_subscription(ClockMsg, m.CLOCK, self._on_clock, qos, raw=True)
-        else:
-            self.create_timer(1.0 / rate_hz, self._on_timer, clock=steady)
         period = require_float(params, 'diagnostics_period_s')
         self.create_timer(period, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
@@ -101,21 +99,20 @@ class TrajectoryNode(Node):
 
     # ---- ticks ----------------------------------------------------------------------------
 
-    def _on_clock(self, data: bytes) -> None:
-        now_ns = self._read_clock(data)
-        if now_ns is None:
-            return
-        if self._last_clock_ns is not None and now_ns <= self._last_clock_ns:
-            return  # not a new tick
-        if self._last_clock_ns is None:
-            self._publish_reference(now_ns)  # the very first tick needs its own reference
-        self._last_clock_ns = now_ns
-        self._publish_reference(now_ns + self._period_ns)
-
-    def _on_timer(self) -> None:
-        self._publish_reference(self.get_clock().now().nanoseconds)
+    def _on_sample(self, data: bytes) -> None:
+        """A bridge sample: the references for its stamp (if not sent yet) and the next."""
+        stamp_ns = m.leading_stamp_ns(data)
+        if stamp_ns is None:
+            return  # not a stamped message (logged by nobody: the controllers refuse it too)
+        last = self._last_reference_ns
+        if last is not None and stamp_ns < last:
+            return  # an older sample (a replay, or out of order): time never runs back
+        if last is None or stamp_ns > last:
+            self._publish_reference(stamp_ns)  # the first sample, or one after a gap
+        self._publish_reference(stamp_ns + self._period_ns)
 
     def _publish_reference(self, stamp_ns: int) -> None:
+        self._last_reference_ns = stamp_ns
         self._monitor.tick(stamp_ns / NS_PER_S)
         reference, verdicts = self._planner.step(stamp_ns / NS_PER_S)
         for setpoint, reason in verdicts:
