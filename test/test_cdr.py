@@ -285,3 +285,30 @@ def test_stamp_layout_is_little_endian_int32_and_uint32():
     data = m.CLOCK_LAYOUT.encode(-1)
     assert data[:4] == cdr.ENCAPSULATION_CDR_LE
     assert struct.unpack('<iI', data[4:]) == (-1, 999_999_999)
+
+
+def test_diagnostics_are_encoded_as_rclpy_serialises_them():
+    """Same message (rclpy reads our bytes back to an equal message), same length, same bytes
+    but for the alignment padding, which rclpy's serialiser leaves uninitialised."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from smc_stewart.nodes import messages as m
+
+    values = {'tick': 12, 'rate_hz': 1000.0, 'pose': [0.1, 0.2, 0.3], 'state': 'holding', 'é': 'ü'}
+    reports = [
+        m.status_report('bridge', DiagnosticStatus.ERROR, 'SAFE HOLD: operator', values),
+        m.status_report('x', DiagnosticStatus.OK, '', {}),
+    ]
+    array = DiagnosticArray()
+    m.ns_to_stamp(1_234_567_890_123, array.header.stamp)
+    array.status = [
+        m.diagnostic_status('bridge', DiagnosticStatus.ERROR, 'SAFE HOLD: operator', values),
+        m.diagnostic_status('x', DiagnosticStatus.OK, '', {}),
+    ]
+    ours = m.diagnostics_bytes(1_234_567_890_123, reports)
+    assert deserialize_message(ours, DiagnosticArray) == array
+    assert len(ours) == len(serialize_message(array))
+    one = m.status_bytes(reports[0])
+    assert deserialize_message(one, DiagnosticStatus) == array.status[0]
+    assert len(one) == len(serialize_message(array.status[0]))

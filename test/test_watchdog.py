@@ -85,3 +85,24 @@ def test_sample_window_keeps_only_the_newest():
     np.testing.assert_array_equal(np.sort(w.values()), [6.0, 7.0, 8.0, 9.0])
     assert w.count == 10
     assert w.max() == 9.0
+
+
+def test_a_histogram_window_gives_percentiles_to_its_resolution_and_forgets_old_samples():
+    rng = np.random.default_rng(3)
+    exact = SampleWindow(1000)
+    binned = SampleWindow(1000, resolution=1e-6, limit=1e-2)
+    for value in rng.uniform(0.0, 2e-3, 5000):
+        exact.add(value)
+        binned.add(value)
+    for q in (50, 90, 99):
+        reference = np.percentile(exact.values(), q)
+        assert reference - 2e-6 <= binned.percentile(q) <= reference + 2e-6, q
+    # Only the last 1000 samples count: a burst of large ones, then small ones again.
+    for _ in range(1000):
+        binned.add(5e-3)
+    assert binned.percentile(50) == pytest.approx(5.001e-3)
+    for _ in range(1000):
+        binned.add(1e-4)
+    assert binned.percentile(99) == pytest.approx(1.01e-4)
+    binned.add(1.0)  # beyond the limit: the last bin
+    assert binned.percentile(100) == pytest.approx(1e-2 + 1e-6)

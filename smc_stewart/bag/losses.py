@@ -21,20 +21,27 @@ def sequence_losses(path: str | os.PathLike) -> dict[str, Any]:
 
     ``expected`` is ``last - first + 1`` of the topic's sequence numbers, so a message lost
     before the first recorded one or after the last is not seen (the recording's span is
-    what is judged). Several publishers on one topic are not told apart: such a topic's
-    ``expected`` is only meaningful with one publisher (every per-tick topic of the graph).
+    what is judged). The bag does not say which publisher sent a message, so a topic with
+    several (``/diagnostics``, ``/rosout``: sequence numbers repeat) cannot be judged: it is
+    listed under ``several_publishers`` and left out of the totals. Every per-tick topic of
+    the graph has one publisher.
     """
     sequences: dict[str, list[int]] = {}
     for message in BagReader(path).messages():
         sequences.setdefault(message.topic, []).append(message.sequence)
     topics = {}
+    several = []
     for topic, seq in sorted(sequences.items()):
         if min(seq) <= 0:
+            continue
+        if len(set(seq)) < len(seq):
+            several.append(topic)
             continue
         expected = max(seq) - min(seq) + 1
         topics[topic] = {'messages': len(seq), 'expected': expected, 'dropped': expected - len(seq)}
     return {
         'topics': topics,
+        'several_publishers': several,
         'messages': sum(t['messages'] for t in topics.values()),
         'expected': sum(t['expected'] for t in topics.values()),
         'dropped': sum(t['dropped'] for t in topics.values()),

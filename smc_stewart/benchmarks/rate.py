@@ -2,7 +2,8 @@
 
 The bridge itself counts, tick by tick, whether all six commands computed from the previous
 sample arrived before the tick (``ticks_commands_on_time`` / ``ticks_commands_late``), its
-period jitter and the command latency (state sent to command received); this benchmark starts
+period jitter and the command latency (tick start to the last of its six commands received); this
+benchmark starts
 the graph in real time (composed with intra-process delivery by default, or one process per
 node), waits until it runs, takes the bridge's counters at the start and at the end of the
 window, and the CPU time of every process from ``/proc``.
@@ -22,6 +23,7 @@ rates, each with gains synthesized for that rate (``smc-stewart design --synthes
 from __future__ import annotations
 
 import os
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -188,7 +190,7 @@ def run_rate_benchmark(
     override = work_dir / 'bench_rate.yaml'
     overrides = {
         'rate_hz': float(rate_hz),
-        'diagnostics_period_s': 0.5,
+        'diagnostics_period_s': 1.0,  # the window's counters come from the reports
         # The jitter and latency percentiles of the end report cover exactly the window.
         'timing_window_periods': max(16, int(round(duration_s * rate_hz))),
     }
@@ -200,6 +202,8 @@ def run_rate_benchmark(
         options['intra_process'] = intra_process
     graph = GraphProcesses(make_specs(files, **options), log_dir=work_dir / 'logs')
     bag_dir = work_dir / 'bag'
+    if record and bag_dir.exists():
+        shutil.rmtree(bag_dir)  # this benchmark's own bag of an earlier run
     recorder = GraphProcesses(
         [recorder_spec(files, bag_dir)] if record else [], log_dir=work_dir / 'logs'
     )
@@ -217,6 +221,11 @@ def run_rate_benchmark(
         end = monitor.fresh()
         wall = time.monotonic() - t0
         cpu1 = {name: _cpu_s(pid) for name, pid in pids.items()}
+        if recorder.exited():
+            raise RuntimeError(
+                f'the recorder exited during the run: {recorder.exited()} (logs in '
+                f'{work_dir / "logs"})'
+            )
     finally:
         monitor.close()
         graph.stop()

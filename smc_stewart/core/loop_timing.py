@@ -6,6 +6,7 @@ A fixed-size ring buffer, so the cost and the memory are constant however long a
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -15,19 +16,50 @@ __all__ = ['OVERLOAD_ON_TIME_RATIO', 'OverloadMonitor', 'PeriodMonitor', 'Sample
 # A real-time loop whose ticks had every command on time less often than this over a whole
 # window (one second) cannot hold its rate: the watchdog will trip.
 OVERLOAD_ON_TIME_RATIO = 0.99
+JITTER_LIMIT_S = 0.01  # period jitter percentiles are exact (1 us) up to this
 
 
 class SampleWindow:
-    """The last ``size`` samples of a quantity, with percentiles on demand."""
+    """The last ``size`` samples of a quantity, with percentiles on demand.
 
-    def __init__(self, size: int = 4096) -> None:
+    With ``resolution`` (a unit of the samples, e.g. 1e-6 for times in s) the window also
+    keeps a histogram of bins of that width up to ``limit``, updated as samples enter and
+    leave, so a percentile costs a pass over the bins (``limit / resolution`` of them), not a
+    partition of every sample: a report from a loop's 60 000-sample window then never stalls
+    the loop. Such a percentile is the upper edge of the bin it falls in (an overestimate of
+    at most ``resolution``); samples beyond ``limit`` count in the last bin.
+    """
+
+    def __init__(
+        self, size: int = 4096, resolution: float | None = None, limit: float | None = None
+    ) -> None:
         if size < 1:
             raise ValueError(f'window size must be >= 1, got {size}')
         self._buf = np.zeros(size)
+        self._size = size
         self._count = 0
+        self._resolution = resolution
+        self._bins = None
+        if resolution is not None:
+            if not (resolution > 0 and limit is not None and limit > resolution):
+                raise ValueError(f'histogram: resolution {resolution} and limit {limit}')
+            self._inv_resolution = 1.0 / resolution
+            self._bins = np.zeros(int(math.ceil(limit / resolution)) + 1, dtype=np.int64)
+            self._last_bin = self._bins.size - 1
+            self._slot_bin = np.zeros(size, dtype=np.int64)  # the bin of each stored sample
 
     def add(self, value: float) -> None:
-        self._buf[self._count % self._buf.size] = value
+        slot = self._count % self._size
+        self._buf[slot] = value
+        bins = self._bins
+        if bins is not None:
+            index = int(value * self._inv_resolution) if value > 0.0 else 0
+            if index > self._last_bin:
+                index = self._last_bin
+            if self._count >= self._size:
+                bins[self._slot_bin[slot]] -= 1  # the sample this one replaces leaves
+            bins[index] += 1
+            self._slot_bin[slot] = index
         self._count += 1
 
     @property
@@ -36,11 +68,24 @@ class SampleWindow:
         return self._count
 
     def values(self) -> np.ndarray:
-        return self._buf[: min(self._count, self._buf.size)]
+        return self._buf[: min(self._count, self._size)]
 
     def percentile(self, q: float) -> float:
-        vals = self.values()
-        return float(np.percentile(vals, q)) if vals.size else float('nan')
+        n = min(self._count, self._size)
+        if not n:
+            return float('nan')
+        if self._bins is None:
+            # numpy's linear interpolation between closest ranks, in plain Python: a few
+            # hundred samples sort faster than np.percentile's machinery (and its code, run
+            # once a second, is not in the caches).
+            ordered = sorted(self._buf[:n].tolist())
+            position = (n - 1) * q / 100.0
+            low = int(position)
+            high = min(low + 1, n - 1)
+            return ordered[low] + (ordered[high] - ordered[low]) * (position - low)
+        rank = max(1, math.ceil(q / 100.0 * n))  # the rank-th smallest sample's bin
+        index = int(np.searchsorted(np.cumsum(self._bins), rank))
+        return (index + 1) * self._resolution
 
     def mean(self) -> float:
         vals = self.values()
@@ -63,6 +108,8 @@ class PeriodMonitor:
             raise ValueError(f'period_s must be > 0, got {period_s}')
         self.period_s = period_s
         self.periods_s = SampleWindow(size)
+        # |period - nominal| in 1 us bins up to 10 ms (the p99 without sorting).
+        self.jitter_s = SampleWindow(size, resolution=1e-6, limit=JITTER_LIMIT_S)
         self.missed_ticks = 0
         self._last_s: float | None = None
 
@@ -70,21 +117,19 @@ class PeriodMonitor:
         if self._last_s is not None:
             gap = now_s - self._last_s
             self.periods_s.add(gap)
+            self.jitter_s.add(abs(gap - self.period_s))
             if gap > 1.5 * self.period_s:
                 self.missed_ticks += int(round(gap / self.period_s)) - 1
         self._last_s = now_s
 
     def summary(self) -> dict[str, float]:
-        vals = self.periods_s.values()
-        jitter = np.abs(vals - self.period_s) if vals.size else vals
+        periods = self.periods_s
         return {
-            'period_mean_us': float(vals.mean() * 1e6) if vals.size else float('nan'),
-            'period_max_us': float(vals.max() * 1e6) if vals.size else float('nan'),
-            'period_jitter_p99_us': float(np.percentile(jitter, 99) * 1e6)
-            if vals.size
-            else float('nan'),
+            'period_mean_us': periods.mean() * 1e6,
+            'period_max_us': periods.max() * 1e6,
+            'period_jitter_p99_us': self.jitter_s.percentile(99) * 1e6,
             'missed_ticks': float(self.missed_ticks),
-            'ticks': float(self.periods_s.count + (1 if self._last_s is not None else 0)),
+            'ticks': float(periods.count + (1 if self._last_s is not None else 0)),
         }
 
 

@@ -52,6 +52,7 @@ from smc_stewart.core.params import (
 )
 from smc_stewart.core.plant_loop import PlantLoop, Transition
 from smc_stewart.core.watchdog import WatchdogState
+from smc_stewart.nodes import intra_process
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import (
     GraphNode,
@@ -136,7 +137,7 @@ class BridgeNode(GraphNode):
         self._finished = False
         self._last_state_mono = time.monotonic()
         self._period = PeriodMonitor(1.0 / s.rate_hz, s.timing_window)
-        self._latency_s = SampleWindow(s.timing_window)
+        self._latency_s = SampleWindow(s.timing_window, resolution=1e-6, limit=0.01)
         self._overload = OverloadMonitor(s.rate_hz)
 
         qos = m.CONTROL_QOS
@@ -153,7 +154,9 @@ class BridgeNode(GraphNode):
         self._read_command = [m.command_reader(limb, self.get_logger()) for limb in range(1, n + 1)]
         # Real time reads the commands when the tick applies them: polled subscriptions
         # (tick_executor.set_polled), so six messages a tick never wake this process. Lockstep
-        # waits on them, as their arrival drives the tick.
+        # waits on them, as their arrival drives the tick; so does a composed process, where a
+        # command handed over in the process wakes nobody and is best taken as it comes (off
+        # the next tick's critical path).
         self._command_subs = [
             self.create_subscription(
                 JointState,
@@ -164,7 +167,8 @@ class BridgeNode(GraphNode):
             )
             for limb in range(1, n + 1)
         ]
-        if not self._lockstep:
+        self._poll_commands = not self._lockstep and intra_process.manager_for(self.context) is None
+        if self._poll_commands:
             for sub in self._command_subs:
                 set_polled(sub)
         # Lockstep: the bridge publishes /clock itself and needs its own node clock only for
@@ -209,13 +213,17 @@ class BridgeNode(GraphNode):
         Lockstep: ``tick`` periods. Real time: the period boundary nearest the node clock now,
         so jitter in the timer does not move the sample times the references are computed
         for (the simulated plant advances exactly one period per tick; drives sample on the
-        SYNC grid); a tick the timer missed leaves a gap of periods.
+        SYNC grid), and at least one period after the last sample's (a tick a little early
+        after a late one must not repeat its stamp); a tick the timer missed leaves a gap.
         """
         period = self._settings.period_ns
         if self._lockstep:
             return tick * period
         now = time.time_ns()  # the node clock in real time (ROS time = system time)
-        return ((now + period // 2) // period) * period
+        nearest = ((now + period // 2) // period) * period
+        if tick and nearest <= self._loop.stamp_ns:
+            return self._loop.stamp_ns + period
+        return nearest
 
     def _advance_tick(self) -> None:
         """One loop period: advance the plant, sample, apply the next outputs, publish."""
@@ -232,7 +240,7 @@ class BridgeNode(GraphNode):
         sent_ns = time.time_ns()
         missed_before = self._period.missed_ticks
         self._period.tick(now)
-        if not self._lockstep:
+        if self._poll_commands:
             for sub in self._command_subs:
                 take_pending(sub)  # every command that arrived since the last tick
         late_before = loop.late
@@ -321,15 +329,16 @@ class BridgeNode(GraphNode):
         # Refused (never applied) if its stamp is unknown or it is not finite: the limb then
         # stays stale and the watchdog holds all limbs if it persists.
         tick = loop.command(index, stamp_ns, current, voltage)
-        if tick is None or tick != loop.tick:
+        if tick is None or tick != loop.tick or not loop.all_commanded:
             return
+        # The last of the six answers to this tick's sample: the loop's command latency is
+        # from the tick's start to its reception (by the middleware, or handed over in this
+        # process), not to its take, which in real time may wait for the next tick.
         sent_ns = self._tick_sent_ns.get(tick)
         received_ns = info.get('received_timestamp')
         if sent_ns is not None and received_ns:
-            # Tick start to the command's reception (by the middleware, or handed over in
-            # this process), not to its take, which in real time waits for the next tick.
             self._latency_s.add((received_ns - sent_ns) * 1e-9)
-        if self._lockstep and loop.all_commanded:
+        if self._lockstep:
             self._advance_tick()
 
     def _lockstep_poll(self) -> None:
@@ -420,13 +429,14 @@ class BridgeNode(GraphNode):
             **self._overload.summary(),
             **self._backend.diagnostics(),
         }
-        array = DiagnosticArray()
         self._refresh_clock()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [m.diagnostic_status('bridge', level, message, values)]
-        self._diag_pub.publish(array)
+        stamp_ns = self.get_clock().now().nanoseconds
+        report = m.status_report('bridge', level, message, values)
+        self._diag_pub.publish(m.diagnostics_bytes(stamp_ns, [report]))
 
     def _publish_markers(self) -> None:
+        if not self._markers_pub.get_subscription_count():
+            return  # nobody shows them (Foxglove, RViz): no message built
         stamp = m.ns_to_stamp(self._loop.stamp_ns)
         self._markers_pub.publish(
             platform_markers(self._geometry, self._loop.pose, stamp, self._watchdog.motion_allowed)

@@ -11,6 +11,9 @@ stamp and the values. Bytes of any other shape (other names, order or frame, big
 truncated) are not ours: :meth:`decode` returns None and the caller deserialises them with
 rclpy (``messages.RawReader``).
 
+The diagnostics (``/diagnostics``, ``/platform/setpoint_status``) are encoded here too, without
+a template (their strings vary): :func:`encode_diagnostic_array`.
+
 The encoding is plain CDR (XCDR version 1, little endian) as Fast DDS puts it on the wire for
 ROS 2: the encapsulation header ``00 01 00 00``, then the members in order; each primitive is
 aligned to its size (at most 8) counted from the end of the header; a string is a uint32
@@ -28,6 +31,8 @@ import numpy as np
 
 __all__ = [
     'ENCAPSULATION_CDR_LE',
+    'encode_diagnostic_array',
+    'encode_diagnostic_status',
     'ClockLayout',
     'JointStateLayout',
     'JointStateSample',
@@ -128,15 +133,26 @@ class _Template:
 class _Layout:
     """What every fixed layout shares: the template and the shape check.
 
-    The last message decoded is remembered, by identity: in a composed process one state
-    message is handed, as the same bytes object, to the seven nodes that read it
-    (:mod:`smc_stewart.nodes.intra_process`), and only the first of them decodes it. (The
-    result is not stored on the bytes: its arrays are views of them, and that cycle would
-    leave every message to the garbage collector.)
+    The last message encoded and the last decoded are remembered, by identity: in a composed
+    process a message is handed, as the same bytes object, to the nodes that read it
+    (:mod:`smc_stewart.nodes.intra_process`), so the bytes this layout has just encoded need
+    no shape check, and of the seven nodes reading one state sample only the first decodes
+    it. (The result is not stored on the bytes: its arrays are views of them, and that cycle
+    would leave every message to the garbage collector.)
     """
 
     _last_data: bytes | None = None
     _last_decoded = None
+    _last_encoded: bytes | None = None
+
+    def _known(self, data: bytes) -> bool:
+        """``data`` has this layout: encoded here just now, or checked byte by byte."""
+        return data is self._last_encoded or self.matches(data)
+
+    def _encoded(self, out: bytearray) -> bytes:
+        data = bytes(out)
+        self._last_encoded = data
+        return data
 
     _template: bytes
     _blocks: tuple[tuple[int, int], ...]
@@ -239,6 +255,33 @@ class JointStateLayout(_Layout):
         self._offsets = tuple(t.double_sequence(n) for n in self.counts)
         self._template, self._blocks, self._constants, self._variable = t.finish()
 
+    SEQUENCES = ('position', 'velocity', 'effort')
+
+    def picker(self, picks):
+        """A reader of chosen doubles: ``picks`` is ``[(sequence, first, count), ...]``
+        (sequence ``'position'``, ``'velocity'`` or ``'effort'``); the reader returns
+        ``(stamp_ns, value, ...)`` as Python floats for bytes of this layout, None for any
+        other. The per-tick path of a node that needs a few values of a message (one limb's
+        of ``/limbs/state``), without building arrays."""
+        parts = []
+        for sequence, first, count in picks:
+            index = self.SEQUENCES.index(sequence)
+            if not 0 <= first <= first + count <= self.counts[index]:
+                raise ValueError(f'{sequence}[{first}:{first + count}] is not in {self.describe()}')
+            parts.append((struct.Struct(f'<{count}d'), self._offsets[index] + 8 * first))
+        stamp_offset = self._stamp_offset
+
+        def read(data: bytes):
+            if data is not self._last_encoded and not self.matches(data):
+                return None
+            sec, nanosec = _STAMP.unpack_from(data, stamp_offset)
+            values = [sec * _NS_PER_S + nanosec]
+            for packer, offset in parts:
+                values.extend(packer.unpack_from(data, offset))
+            return tuple(values)
+
+        return read
+
     def describe(self) -> str:
         n_pos, n_vel, n_eff = self.counts
         return (
@@ -256,14 +299,38 @@ class JointStateLayout(_Layout):
             ('position', 'velocity', 'effort'),
             strict=True,
         ):
-            _put_doubles(out, offset, count, values, what)
-        return bytes(out)
+            if count:
+                _put_doubles(out, offset, count, values, what)
+            elif values is not None and len(values):
+                raise ValueError(f'{what}: expected 0 values, got {len(values)}')
+        return self._encoded(out)
+
+    def encode_values(self, stamp_ns: int, *values: float) -> bytes:
+        """Serialised message of a layout with one non-empty sequence (a limb's command:
+        ``effort``), its values given as numbers: the per-tick path, without arrays."""
+        offset, packer = self._single_sequence()
+        out = self._new(stamp_ns)
+        try:
+            packer.pack_into(out, offset, *values)
+        except struct.error as exc:
+            raise ValueError(f'{self.describe()}: {exc} ({len(values)} values given)') from exc
+        return self._encoded(out)
+
+    def _single_sequence(self) -> tuple[int, struct.Struct]:
+        single = getattr(self, '_single', None)
+        if single is None:
+            filled = [i for i, n in enumerate(self.counts) if n]
+            if len(filled) != 1:
+                raise ValueError(f'{self.describe()}: encode_values needs one sequence')
+            index = filled[0]
+            single = self._single = (self._offsets[index], struct.Struct(f'<{self.counts[index]}d'))
+        return single
 
     def decode(self, data: bytes) -> JointStateSample | None:
         """Stamp and sequences of ``data``, or None if it does not have this layout."""
         if data is self._last_data:
             return self._last_decoded
-        if not self.matches(data):
+        if not self._known(data):
             return None
         pos, vel, eff = (
             _get_doubles(data, offset, count)
@@ -292,12 +359,12 @@ class PoseStampedLayout(_Layout):
             (np.asarray(position_m, dtype=_DOUBLE), np.asarray(quaternion_xyzw, dtype=_DOUBLE))
         )
         _put_doubles(out, self._pose_offset, 7, pose, 'position_m (3,) + quaternion_xyzw (4,)')
-        return bytes(out)
+        return self._encoded(out)
 
     def decode(self, data: bytes) -> PoseSample | None:
         if data is self._last_data:
             return self._last_decoded
-        if not self.matches(data):
+        if not self._known(data):
             return None
         pose = _get_doubles(data, self._pose_offset, 7)
         return self._remember(data, PoseSample(self._stamp_of(data), pose[:3], pose[3:]))
@@ -322,3 +389,72 @@ class ClockLayout(_Layout):
         if not self.matches(data):
             return None
         return self._stamp_of(data)
+
+
+class _Writer:
+    """Plain CDR (little endian) of variable-length messages, member by member."""
+
+    def __init__(self) -> None:
+        self.data = bytearray(ENCAPSULATION_CDR_LE)
+
+    def _align(self, size: int) -> None:
+        pad = -(len(self.data) - _HEADER_BYTES) % size
+        if pad:
+            self.data += bytes(pad)
+
+    def uint32(self, value: int) -> None:
+        self._align(4)
+        self.data += _UINT32.pack(value)
+
+    def stamp(self, stamp_ns: int) -> None:
+        self._align(4)
+        self.data += _STAMP.pack(*divmod(int(stamp_ns), _NS_PER_S))
+
+    def octet(self, value: int) -> None:
+        self.data.append(value)
+
+    def string(self, text: str) -> None:
+        encoded = text.encode('utf-8')
+        data = self.data
+        pad = -(len(data) - _HEADER_BYTES) % 4
+        data += _STRING_PAD[pad]
+        data += _UINT32.pack(len(encoded) + 1)
+        data += encoded
+        data.append(0)
+
+
+_UINT32 = struct.Struct('<I')
+_STRING_PAD = (b'', bytes(1), bytes(2), bytes(3))
+
+
+def _diagnostic_status(w: _Writer, status) -> None:
+    level, name, message, hardware_id, values = status
+    w.octet(level)
+    w.string(name)
+    w.string(message)
+    w.string(hardware_id)
+    w.uint32(len(values))
+    for key, value in values:
+        w.string(key)
+        w.string(value)
+
+
+def encode_diagnostic_status(status) -> bytes:
+    """diagnostic_msgs/DiagnosticStatus of ``(level, name, message, hardware_id, values)``,
+    ``values`` a sequence of ``(key, value)`` strings: the bytes rclpy would serialise, without
+    building the message objects (tens of microseconds each for a status of 25 values)."""
+    w = _Writer()
+    _diagnostic_status(w, status)
+    return bytes(w.data)
+
+
+def encode_diagnostic_array(stamp_ns: int, frame_id: str, statuses) -> bytes:
+    """diagnostic_msgs/DiagnosticArray (header stamp and frame, the statuses as in
+    :func:`encode_diagnostic_status`)."""
+    w = _Writer()
+    w.stamp(stamp_ns)
+    w.string(frame_id)
+    w.uint32(len(statuses))
+    for status in statuses:
+        _diagnostic_status(w, status)
+    return bytes(w.data)

@@ -217,6 +217,7 @@ def run_nodes(
     *,
     intra_process_delivery: bool = False,
     on_node_fault: Callable[[list[Node], Node, str, RunState], None] | None = None,
+    on_ready: Callable[[list[Node]], None] | None = None,
 ) -> int:
     """The ros2/demos main() shape for one or several nodes on one executor.
 
@@ -233,7 +234,8 @@ def run_nodes(
     set ``state.exit_code``). Without it, an exception ends the process.
 
     Before the loop runs, the objects built at start-up are moved out of the garbage
-    collector's reach (:func:`prepare_loop`), so a collection never walks them mid-loop.
+    collector's reach (:func:`prepare_loop`), so a collection never walks them mid-loop, and
+    ``on_ready(nodes)`` is called (the composed container sets its scheduling there).
     """
     if not init_ros(sys.argv if argv is None else argv):  # argv[0] is the program
         return 0
@@ -257,6 +259,8 @@ def run_nodes(
             nodes.append(node)
             executor.add_node(node)
         prepare_loop()
+        if on_ready is not None:
+            on_ready(nodes)
         executor.spin()
     except ExternalShutdownException:  # Ctrl-C / SIGTERM during the spin
         pass
@@ -286,11 +290,12 @@ PR_SET_TIMERSLACK = 29  # prctl(2) option: this thread's timer slack (ns)
 
 
 def realtime_scheduling(priority: int) -> str:
-    """Real-time settings of this process, before its threads start (rclpy.init): timer slack
-    1 ns (the kernel's default 50 us lets a timer wake that much late) and, if ``priority``
-    > 0, ``SCHED_FIFO`` at that priority (as ros2_control's node; needs root or
-    CAP_SYS_NICE). Threads created afterwards inherit both. A sentence saying what took
-    effect (and why not, if the priority was refused), for the log.
+    """Real-time settings of the calling thread (the executor's): timer slack 1 ns (the
+    kernel's default 50 us lets a timer wake that much late) and, if ``priority`` > 0,
+    ``SCHED_FIFO`` at that priority (as ros2_control's node does; needs root or
+    CAP_SYS_NICE; the kernel's real-time throttling still leaves 5 % of each second to the
+    rest). Threads created afterwards inherit both. A sentence saying what took effect (and
+    why not, if the priority was refused), for the log.
     """
     import ctypes
 

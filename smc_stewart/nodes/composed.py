@@ -18,6 +18,7 @@ This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart
 
 from __future__ import annotations
 
+import os
 import sys
 from functools import partial
 
@@ -32,8 +33,10 @@ from smc_stewart.nodes.messages import N_LIMBS
 from smc_stewart.nodes.trajectory import TrajectoryNode
 
 EXIT_BRIDGE_FAILED = 1
-# SCHED_FIFO priority of the container (0: normal scheduling); see realtime_scheduling.
-REALTIME_PRIORITY = 0
+# SCHED_FIFO priority of the container's executor in real time (0: normal scheduling), unless
+# the environment says SMC_STEWART_REALTIME_PRIORITY=N; see common.realtime_scheduling.
+REALTIME_PRIORITY_ENV = 'SMC_STEWART_REALTIME_PRIORITY'
+REALTIME_PRIORITY = int(os.environ.get(REALTIME_PRIORITY_ENV, '50') or 0)
 
 
 def _add_arguments(parser) -> None:
@@ -49,8 +52,9 @@ def _add_arguments(parser) -> None:
         type=int,
         default=REALTIME_PRIORITY,
         metavar='N',
-        help='run the process with SCHED_FIFO at priority N (1-99; 0: normal scheduling; '
-        f'default {REALTIME_PRIORITY}, if the system allows it)',
+        help='in real time, run the executor with SCHED_FIFO at priority N (1-99; 0: normal '
+        f'scheduling; default {REALTIME_PRIORITY}, or ${REALTIME_PRIORITY_ENV}), if the system '
+        'allows it (lockstep never: its loop never idles)',
     )
 
 
@@ -78,7 +82,6 @@ def main(argv=None) -> int:
     if not 0 <= options.realtime_priority <= 99:
         print('smc_stewart_composed: --realtime-priority must be 0..99', file=sys.stderr)
         return 2
-    scheduling = realtime_scheduling(options.realtime_priority)
     delivery = intra_process.intra_process_enabled(options.intra_process)
     if delivery and intra_process.participant_profile() is None:
         print(
@@ -88,15 +91,26 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         delivery = False
-    print(f'smc_stewart_composed: {scheduling}', file=sys.stderr)
-    factories = [BridgeNode, TrajectoryNode]
+    # The controllers before the trajectory: a state sample is handed to the subscriptions in
+    # the order they were created, and the commands are what the next tick waits for (the
+    # trajectory's reference for the tick after it is not).
+    factories = [BridgeNode]
     factories += [partial(LimbControllerNode, limb=i) for i in range(1, N_LIMBS + 1)]
+    factories.append(TrajectoryNode)
+
+    def schedule(nodes) -> None:
+        bridge = next(n for n in nodes if isinstance(n, BridgeNode))
+        lockstep = bool(bridge.get_parameter('use_sim_time').value)
+        done = realtime_scheduling(0 if lockstep else options.realtime_priority)
+        bridge.get_logger().info(f'container: {done}')
+
     return run_nodes(
         factories,
         args,
         on_shutdown=bridge_shutdown,
         intra_process_delivery=delivery,
         on_node_fault=on_node_fault,
+        on_ready=schedule,
     )
 
 

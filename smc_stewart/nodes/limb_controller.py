@@ -74,7 +74,7 @@ class LimbControllerNode(GraphNode):
         )
         self._loop = LimbLoop(law, settings, self._lockstep)
         self._law = law
-        self._compute_s = SampleWindow(2048)
+        self._compute_s = SampleWindow(256)  # s, the law's samples (percentiles once a second)
 
         qos = m.CONTROL_QOS
         self._cmd_pub = self.create_publisher(JointState, m.command_topic(self.limb), qos)
@@ -82,8 +82,8 @@ class LimbControllerNode(GraphNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         # Per-tick inputs as raw CDR, decoded without building rclpy message objects.
         logger = self.get_logger()
-        self._read_reference = m.reference_reader(logger)
-        self._read_state = m.state_reader(logger)
+        self._read_reference = m.limb_reference_reader(self.limb, logger)
+        self._read_state = m.limb_state_reader(self.limb, logger)
         self._ref_sub = self.create_subscription(
             JointState, m.LIMBS_REFERENCE, self._on_reference, qos, raw=True
         )
@@ -111,9 +111,8 @@ class LimbControllerNode(GraphNode):
         decoded = self._read_reference(data)
         if decoded is None:
             return
-        stamp_ns, pos, vel = decoded
-        i = self.index
-        command = self._loop.on_reference(stamp_ns, float(pos[i]), float(vel[i]), self._now_ns())
+        stamp_ns, position_m, rate_m_s = decoded
+        command = self._loop.on_reference(stamp_ns, position_m, rate_m_s, self._now_ns())
         if command is not None:
             set_polled(self._ref_sub)  # the waiting sample is answered
             self._send(command)
@@ -123,18 +122,9 @@ class LimbControllerNode(GraphNode):
         if decoded is None:
             return
         take_pending(self._ref_sub)  # the references that arrived since the last sample
-        stamp_ns, macro, tip, effort = decoded
-        i = self.index
         loop = self._loop
         start = time.perf_counter()
-        command = loop.on_sample(
-            stamp_ns,
-            float(macro[i]),
-            float(tip[i]),
-            float(effort[i, 0]),
-            float(effort[i, 1]),
-            self._now_ns(),
-        )
+        command = loop.on_sample(*decoded, self._now_ns())
         if command is not None:
             self._send(command)
             if command.from_law:
@@ -149,7 +139,7 @@ class LimbControllerNode(GraphNode):
     def _send(self, command) -> None:
         """Publish the command (current A, voltage V) answering the sample of its stamp."""
         self._cmd_pub.publish(
-            self._cmd_layout.encode(command.stamp_ns, effort=(command.current_a, command.voltage_v))
+            self._cmd_layout.encode_values(command.stamp_ns, command.current_a, command.voltage_v)
         )
 
     # ---- diagnostics ---------------------------------------------------------------------
@@ -183,11 +173,9 @@ class LimbControllerNode(GraphNode):
             level, message = DiagnosticStatus.WARN, 'no state/reference received yet'
         elif loop.stale_reference:
             level, message = DiagnosticStatus.WARN, 'reference stream late'
-        array = DiagnosticArray()
         self._refresh_clock()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [m.diagnostic_status(f'limb_controller_{self.limb}', level, message, values)]
-        self._diag_pub.publish(array)
+        report = m.status_report(f'limb_controller_{self.limb}', level, message, values)
+        self._diag_pub.publish(m.diagnostics_bytes(self.get_clock().now().nanoseconds, [report]))
 
 
 def main(argv=None) -> int:

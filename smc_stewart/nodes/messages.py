@@ -224,22 +224,34 @@ class RawReader:
     from_layout, from_message : callables
         Convert a decoded layout sample, or a deserialised message, to the caller's tuple.
     logger : rclpy logger
+    fast : callable, optional
+        Reads the caller's tuple from bytes in the layout directly (a layout's ``picker``),
+        None for any other; then ``from_layout`` is not used.
     """
 
-    def __init__(self, topic, layout, msg_type, from_layout, from_message, logger) -> None:
+    def __init__(
+        self, topic, layout, msg_type, from_layout, from_message, logger, fast=None
+    ) -> None:
         self.topic = topic
         self._layout = layout
         self._msg_type = msg_type
         self._from_layout = from_layout
         self._from_message = from_message
         self._logger = logger
+        self._fast = fast
         self.deserialised = 0  # messages not in the layout, read through rclpy
         self.refused = 0
 
     def __call__(self, data: bytes):
-        sample = self._layout.decode(data)
-        if sample is not None:
-            return self._from_layout(sample)
+        fast = self._fast
+        if fast is not None:
+            result = fast(data)  # the values wanted, read straight from the bytes
+            if result is not None:
+                return result
+        else:
+            sample = self._layout.decode(data)
+            if sample is not None:
+                return self._from_layout(sample)
         self.deserialised += 1
         if self.deserialised == 1:
             self._logger.info(
@@ -278,9 +290,39 @@ def reference_reader(logger) -> RawReader:
 
 def command_reader(limb: int, logger) -> RawReader:
     """``/limb_<limb>/command`` -> (stamp_ns, current_a, voltage_v)."""
+    layout = COMMAND_LAYOUTS[limb]
     return RawReader(
-        command_topic(limb), COMMAND_LAYOUTS[limb], JointState, command_from_layout,
-        command_from_message, logger,
+        command_topic(limb), layout, JointState, command_from_layout, command_from_message,
+        logger, fast=layout.picker([('effort', 0, 2)]),
+    )  # fmt: skip
+
+
+def limb_state_reader(limb: int, logger) -> RawReader:
+    """One limb's part of ``/limbs/state``: (stamp_ns, macro_m, tip_m, applied current A,
+    applied voltage V), floats (the limb controller's per-tick input)."""
+    i = limb - 1
+
+    def from_message(msg: JointState):
+        stamp_ns, macro, tip, effort = state_from_message(msg)
+        return stamp_ns, float(macro[i]), float(tip[i]), float(effort[i, 0]), float(effort[i, 1])
+
+    return RawReader(
+        LIMBS_STATE, STATE_LAYOUT, JointState, None, from_message, logger,
+        fast=STATE_LAYOUT.picker([('position', 2 * i, 2), ('effort', 2 * i, 2)]),
+    )  # fmt: skip
+
+
+def limb_reference_reader(limb: int, logger) -> RawReader:
+    """One limb's part of ``/limbs/reference``: (stamp_ns, elongation_m, rate_m_s), floats."""
+    i = limb - 1
+
+    def from_message(msg: JointState):
+        stamp_ns, pos, vel = reference_from_message(msg)
+        return stamp_ns, float(pos[i]), float(vel[i])
+
+    return RawReader(
+        LIMBS_REFERENCE, REFERENCE_LAYOUT, JointState, None, from_message, logger,
+        fast=REFERENCE_LAYOUT.picker([('position', i, 1), ('velocity', i, 1)]),
     )  # fmt: skip
 
 
@@ -302,8 +344,11 @@ def leading_stamp_ns(data: bytes) -> int | None:
         return None
 
 
+HARDWARE_ID = 'smc_stewart'
+
+
 def diagnostic_status(
-    name: str, level: int, message: str, values: dict, hardware_id: str = 'smc_stewart'
+    name: str, level: int, message: str, values: dict, hardware_id: str = HARDWARE_ID
 ) -> DiagnosticStatus:
     """A DiagnosticStatus with ``values`` rendered as key/value strings (floats as %.6g)."""
     status = DiagnosticStatus()
@@ -313,6 +358,24 @@ def diagnostic_status(
     status.hardware_id = hardware_id
     status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
     return status
+
+
+def status_report(name: str, level, message: str, values: dict, hardware_id: str = HARDWARE_ID):
+    """The fields of :func:`diagnostic_status` for :func:`diagnostics_bytes` and
+    :func:`status_bytes` (no message objects: a node's report costs a fraction of the time)."""
+    level = level[0] if isinstance(level, bytes) else int(level)
+    rendered = [(str(k), _format_value(v)) for k, v in values.items()]
+    return (level, name, message, hardware_id, rendered)
+
+
+def diagnostics_bytes(stamp_ns: int, reports) -> bytes:
+    """A serialised ``/diagnostics`` DiagnosticArray of :func:`status_report` reports."""
+    return cdr.encode_diagnostic_array(stamp_ns, '', reports)
+
+
+def status_bytes(report) -> bytes:
+    """One serialised DiagnosticStatus (``/platform/setpoint_status``) of a report."""
+    return cdr.encode_diagnostic_status(report)
 
 
 def _format_value(value) -> str:

@@ -13,11 +13,13 @@ runs their callbacks itself (taking messages and calling timers as rclpy's execu
 Everything else is background work, done in the slack after a tick, when the next fast timer
 (period below 10 ms: the loop's tick) is far enough away for the work's measured cost, so it
 never delays a tick: slow timers (diagnostics, markers), services (parameters, ``/bridge/*``)
-and clients, looked at every ``service_poll_period_s`` (10 ms) on a wait set of their own and
+and clients, looked at every ``service_poll_period_s`` (50 ms) on a wait set of their own and
 served the same way (synchronous service callbacks), and what is left (QoS event handlers,
 guard conditions, other waitables), which a ``SingleThreadedExecutor`` per node serves, told
 (``can_execute``) to leave everything else alone, one node per ``housekeeping_period_s``.
-Work that finds no slack for a second runs anyway. All in one thread: callbacks never run
+Work that finds no slack for 0.2 s may take up to 40 % of a period beyond it (the tick is then
+late by less than the half period that would count it as missed); work deferred a second runs
+anyway. All in one thread: callbacks never run
 concurrently, as with the single-threaded executor. Ctrl-C / SIGTERM (rclpy's signal handlers
 shut the context down) end :meth:`spin` within one service poll.
 
@@ -70,9 +72,10 @@ __all__ = [
 ]
 
 # Services and clients are looked at this often (s): a service call waits at most this long.
-SERVICE_POLL_PERIOD_S = 0.01
-# One node's QoS events and guard conditions (rclpy's executor) are served this often (s).
-HOUSEKEEPING_PERIOD_S = 0.1
+SERVICE_POLL_PERIOD_S = 0.05
+# One node's QoS events and guard conditions (rclpy's executor) are served this often (s),
+# the nodes in turn.
+HOUSEKEEPING_PERIOD_S = 0.25
 # Timers with a period of at least this (s) are background work (diagnostics, markers).
 SLOW_TIMER_PERIOD_S = 0.01
 # Background work runs in the slack before the next fast timer, if its measured cost plus
@@ -80,6 +83,11 @@ SLOW_TIMER_PERIOD_S = 0.01
 # say so on /diagnostics).
 BACKGROUND_MARGIN_S = 0.0001
 BACKGROUND_STARVATION_S = 1.0
+# Work deferred this long (s) may also take up to this share of a fast timer's period beyond
+# the slack: it then delays that tick (jitter) by less than the half period that would count
+# it as missed, instead of waiting for the starvation limit and running anywhere.
+BACKGROUND_PATIENCE_S = 0.2
+BACKGROUND_STRETCH = 0.4
 # Messages handed over in the process are run for at most this long at a time (s) before the
 # executor looks at the middleware, services and timers again (a lockstep graph's messages
 # never stop coming).
@@ -168,18 +176,20 @@ class TickExecutor:
         self._service_poll_ns = int(service_poll_period_s * 1e9)
         self._margin_ns = int(BACKGROUND_MARGIN_S * 1e9)
         self._starvation_ns = int(BACKGROUND_STARVATION_S * 1e9)
+        self._patience_ns = int(BACKGROUND_PATIENCE_S * 1e9)
+        self._stretch_ns = 0  # BACKGROUND_STRETCH of the shortest fast timer period
         self._slice_ns = int(DISPATCH_SLICE_S * 1e9)
         self._next_housekeeping_ns = 0
         self._next_service_poll_ns = 0
+        self._next_background_ns = 0  # the soonest of the three kinds of background work
         self._turn = 0  # the node whose housekeeping is next
         self._wait_set = None
-        self._service_wait_set = None
+        self._service_sets: dict[int, tuple] = {}  # id(node) -> (services, clients, wait set)
+        self._service_turn = 0
         self._subs: list[Subscription] = []
         self._tmrs: list[Timer] = []  # fast timers: in the wait set
         self._slow_tmrs: list[Timer] = []  # background timers
         self._cost_ns: dict[object, float] = {}  # background work -> its measured cost
-        self._srvs: list[Service] = []
-        self._clis: list[Client] = []
         self._owner: dict[int, Node] = {}  # id(entity) -> node, for fault reports
         self._isolate_faults = isolate_faults
         self._on_node_fault = on_node_fault
@@ -214,7 +224,8 @@ class TickExecutor:
 
     def _entities_changed(self) -> None:
         self._wait_set = None
-        self._service_wait_set = None
+        self._service_sets = {}
+        self._next_background_ns = 0  # timers may have come: look at them at once
 
     def shutdown(self, timeout_sec: float | None = None) -> bool:
         for housekeeper in self._housekeepers.values():
@@ -244,9 +255,14 @@ class TickExecutor:
                 wait_set = self._wait_set or self._build_wait_set()
                 wait_set.clear_entities()
                 try:
+                    now_ns = time.monotonic_ns()
                     for sub in self._subs:
-                        if not is_polled(sub):
-                            wait_set.add_subscription(sub.handle)
+                        if is_polled(sub):
+                            continue
+                        local = getattr(sub, '_smc_local', None)
+                        if local is not None and not local.outside_publishers(now_ns):
+                            continue  # only handed over within the process: nothing to wait for
+                        wait_set.add_subscription(sub.handle)
                     for tmr in self._tmrs:
                         wait_set.add_timer(tmr.handle)
                 except (InvalidHandle, RuntimeError):
@@ -296,15 +312,7 @@ class TickExecutor:
     def _until_background_ns(self) -> int:
         """How long the wait may last: until the next background work falls due (work due
         now but deferred for lack of slack waits for the next tick instead)."""
-        now_ns = time.monotonic_ns()
-        soonest = min(self._next_service_poll_ns, self._next_housekeeping_ns) - now_ns
-        for tmr in self._slow_tmrs:
-            try:
-                until = tmr.time_until_next_call()
-            except InvalidHandle:
-                continue
-            if until is not None and until < soonest:
-                soonest = until
+        soonest = self._next_background_ns - time.monotonic_ns()
         if soonest <= 0 and self._tmrs:
             return max(0, self._slack_ns())  # deferred: the next fast tick comes first
         return max(0, soonest)
@@ -322,16 +330,17 @@ class TickExecutor:
         return slack
 
     def _fits(self, work, slack_ns: int, overdue_ns: int) -> bool:
-        return (
-            overdue_ns >= self._starvation_ns
-            or self._cost_ns.get(work, 0.0) + self._margin_ns <= slack_ns
-        )
+        """Whether ``work`` may run now (module docstring: slack, stretch, starvation)."""
+        cost = self._cost_ns.get(work, 0.0) + self._margin_ns
+        if cost <= slack_ns or overdue_ns >= self._starvation_ns:
+            return True
+        return overdue_ns >= self._patience_ns and cost <= slack_ns + self._stretch_ns
 
     def _measured(self, work, start_ns: int) -> int:
-        """Record the cost of a background run (a smoothed maximum: it must fit next time)."""
+        """Record the cost of a background run (an exponential mean of its runs)."""
         spent = time.monotonic_ns() - start_ns
-        previous = self._cost_ns.get(work, 0.0)
-        self._cost_ns[work] = max(spent, 0.9 * previous + 0.1 * spent)
+        previous = self._cost_ns.get(work)
+        self._cost_ns[work] = spent if previous is None else 0.8 * previous + 0.2 * spent
         return spent
 
     def _background(self) -> bool | None:
@@ -343,17 +352,22 @@ class TickExecutor:
         if now_ns >= self._next_service_poll_ns:
             overdue = now_ns - self._next_service_poll_ns
             if self._fits('services', slack, overdue):
-                self._next_service_poll_ns = now_ns + self._service_poll_ns
+                # One node per round: every node's services each service_poll_period_s.
+                self._next_service_poll_ns = now_ns + self._service_poll_ns // max(
+                    1, len(self._nodes)
+                )
                 ran |= self._serve_services()
                 slack -= self._measured('services', now_ns)
+        next_slow_ns = 10**12  # until the next slow timer is due, for the wait's timeout
         for tmr in self._slow_tmrs:
             try:
                 until = tmr.time_until_next_call()
             except InvalidHandle:
                 continue
-            if until is None or until > 0:
+            if until is None:
                 continue
-            if not self._fits(tmr, slack, -until):
+            if until > 0 or not self._fits(tmr, slack, -until):
+                next_slow_ns = min(next_slow_ns, max(until, 0))
                 continue
             start_ns = time.monotonic_ns()
             if self._isolate_faults:
@@ -362,6 +376,7 @@ class TickExecutor:
                 _call_timer(tmr)
             ran = True
             slack -= self._measured(tmr, start_ns)
+            next_slow_ns = min(next_slow_ns, tmr.timer_period_ns)
         now_ns = time.monotonic_ns()
         if now_ns >= self._next_housekeeping_ns:
             overdue = now_ns - self._next_housekeeping_ns
@@ -371,30 +386,39 @@ class TickExecutor:
                 if not self._housekeep_next_node():
                     return None
                 self._measured(id(node), now_ns)
+        self._next_background_ns = min(
+            self._next_service_poll_ns, self._next_housekeeping_ns, now_ns + next_slow_ns
+        )
         return ran
 
     # ---- services, clients and the rest ------------------------------------------------
 
     def _serve_services(self) -> bool:
-        """Take every ready service request and client response (no wait); True if any."""
-        if self._service_wait_set is None:
-            self._srvs = [s for node in self._nodes for s in node.services]
-            self._clis = [c for node in self._nodes for c in node.clients]
-            if not (self._srvs or self._clis):
-                self._service_wait_set = False
-                return False
-            self._service_wait_set = _rclpy.WaitSet(
-                0, 0, 0, len(self._clis), len(self._srvs), 0, self._context.handle
+        """One node's ready service requests and client responses, in turn (no wait); True
+        if any. A wait set over one node's services costs a few tens of microseconds, over all
+        of them a few hundred: in turn it fits in a tick's slack."""
+        if not self._nodes:
+            return False
+        self._service_turn = (self._service_turn + 1) % len(self._nodes)
+        node = self._nodes[self._service_turn]
+        entry = self._service_sets.get(id(node))
+        if entry is None:
+            srvs, clis = list(node.services), list(node.clients)
+            wait_set = (
+                _rclpy.WaitSet(0, 0, 0, len(clis), len(srvs), 0, self._context.handle)
+                if srvs or clis
+                else None
             )
-        wait_set = self._service_wait_set
-        if wait_set is False:
+            entry = self._service_sets[id(node)] = (srvs, clis, wait_set)
+        srvs, clis, wait_set = entry
+        if wait_set is None:
             return False
         try:
             with self._context.handle:
                 wait_set.clear_entities()
-                for srv in self._srvs:
+                for srv in srvs:
                     wait_set.add_service(srv.handle)
-                for cli in self._clis:
+                for cli in clis:
                     wait_set.add_client(cli.handle)
                 wait_set.wait(0)
         except (InvalidHandle, RuntimeError):
@@ -402,8 +426,8 @@ class TickExecutor:
             return False
         ready_srvs = wait_set.get_ready_entities('service')
         ready_clis = wait_set.get_ready_entities('client')
-        srvs = [s for s in self._srvs if s.handle.pointer in ready_srvs] if ready_srvs else ()
-        clis = [c for c in self._clis if c.handle.pointer in ready_clis] if ready_clis else ()
+        srvs = [s for s in srvs if s.handle.pointer in ready_srvs] if ready_srvs else ()
+        clis = [c for c in clis if c.handle.pointer in ready_clis] if ready_clis else ()
         for srv in srvs:
             if self._isolate_faults:
                 self._guarded(srv, _serve_request, srv)
@@ -468,6 +492,8 @@ class TickExecutor:
         slow_ns = int(SLOW_TIMER_PERIOD_S * 1e9)
         self._tmrs = [t for t in timers if t.timer_period_ns < slow_ns]
         self._slow_tmrs = [t for t in timers if t.timer_period_ns >= slow_ns]
+        shortest = min((t.timer_period_ns for t in self._tmrs), default=0)
+        self._stretch_ns = int(BACKGROUND_STRETCH * shortest)
         self._owner = {
             id(entity): node
             for node in self._nodes

@@ -34,7 +34,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
 from smc_stewart.core.kinematics import Pose
-from smc_stewart.core.loop_timing import PeriodMonitor
 from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
 from smc_stewart.core.params import require_float
 from smc_stewart.nodes import messages as m
@@ -62,7 +61,8 @@ class TrajectoryNode(GraphNode):
         self._period_ns = int(round(NS_PER_S / rate_hz))
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._geometry = self._planner.geometry
-        self._monitor = PeriodMonitor(1.0 / rate_hz)
+        self._references = 0  # references published
+        self._sample_gaps = 0  # samples that came more than one period after the last one
         self._last_reference_ns: int | None = None  # stamp of the newest reference published
         self._measured_pose: bytes | None = None  # raw CDR of the newest /platform/pose
         self._enabled_seen = False
@@ -108,12 +108,13 @@ class TrajectoryNode(GraphNode):
         if last is not None and stamp_ns < last:
             return  # an older sample (a replay, or out of order): time never runs back
         if last is None or stamp_ns > last:
+            self._sample_gaps += last is not None
             self._publish_reference(stamp_ns)  # the first sample, or one after a gap
         self._publish_reference(stamp_ns + self._period_ns)
 
     def _publish_reference(self, stamp_ns: int) -> None:
         self._last_reference_ns = stamp_ns
-        self._monitor.tick(stamp_ns / NS_PER_S)
+        self._references += 1
         reference, verdicts = self._planner.step(stamp_ns / NS_PER_S)
         for setpoint, reason in verdicts:
             self._report(
@@ -122,10 +123,7 @@ class TrajectoryNode(GraphNode):
                 reason or 'scheduled setpoint started',
                 ok=not reason,
             )
-        sample = reference.sample
-        self._pose_ref_pub.publish(
-            m.POSE_LAYOUT.encode(stamp_ns, sample.position_m, sample.quaternion_xyzw)
-        )
+        # The limb references first: they are what the controllers wait for.
         self._limb_ref_pub.publish(
             m.REFERENCE_LAYOUT.encode(
                 stamp_ns,
@@ -133,6 +131,11 @@ class TrajectoryNode(GraphNode):
                 velocity=reference.elongation_rates_m_s,
             )
         )
+        if self._pose_ref_pub.get_subscription_count():  # a recorder, a viewer
+            sample = reference.sample
+            self._pose_ref_pub.publish(
+                m.POSE_LAYOUT.encode(stamp_ns, sample.position_m, sample.quaternion_xyzw)
+            )
 
     # ---- setpoints ------------------------------------------------------------------------
 
@@ -158,7 +161,7 @@ class TrajectoryNode(GraphNode):
     def _report(self, position, stamp_ns: int, text: str, ok: bool) -> None:
         level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
         self._last_status = ('accepted: ' if ok else 'rejected: ') + text
-        status = m.diagnostic_status(
+        status = m.status_report(
             'trajectory: setpoint',
             level,
             text,
@@ -169,7 +172,7 @@ class TrajectoryNode(GraphNode):
                 'accepted': bool(ok),
             },
         )
-        self._status_pub.publish(status)
+        self._status_pub.publish(m.status_bytes(status))
         self._publish_diagnostics(extra=status)
 
     # ---- safety ---------------------------------------------------------------------------
@@ -203,7 +206,8 @@ class TrajectoryNode(GraphNode):
 
     # ---- diagnostics ---------------------------------------------------------------------
 
-    def _publish_diagnostics(self, extra: DiagnosticStatus | None = None) -> None:
+    def _publish_diagnostics(self, extra=None) -> None:
+        """This node's report on ``/diagnostics`` (with ``extra``, a status report, after it)."""
         planner = self._planner
         level = DiagnosticStatus.WARN if self._held else DiagnosticStatus.OK
         message = (
@@ -219,14 +223,14 @@ class TrajectoryNode(GraphNode):
             'queued': planner.queued,
             'moving': planner.moving,
             'time_s': planner.now_s,
-            **self._monitor.summary(),
+            'references_published': self._references,
+            # bridge samples more than a period after the last (a tick the bridge missed)
+            'sample_gaps': self._sample_gaps,
         }
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [m.diagnostic_status('trajectory', level, message, values)]
+        reports = [m.status_report('trajectory', level, message, values)]
         if extra is not None:
-            array.status.append(extra)
-        self._diag_pub.publish(array)
+            reports.append(extra)
+        self._diag_pub.publish(m.diagnostics_bytes(self.get_clock().now().nanoseconds, reports))
 
 
 def main(argv=None) -> int:
