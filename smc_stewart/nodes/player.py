@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ROSInterruptException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -43,6 +44,7 @@ __all__ = ['PlayerNode', 'main', 'run_player']
 NODE_NAME = 'player'
 CLOCK_TOPIC = '/clock'
 SUBSCRIBER_POLL_S = 0.05  # seconds between subscription-count checks
+ACKNOWLEDGE_TIMEOUT_S = 5.0  # at the end, wait this long for reliable subscribers to confirm
 
 
 class PlayerNode(Node):
@@ -153,9 +155,21 @@ class PlayerNode(Node):
             # The context was shut down (SIGTERM) while a message was being published.
             self.get_logger().debug(f'playback interrupted: {exc}')
             return
+            self._wait_until_delivered()
         finally:
             self.done = True
         self.get_logger().info(f'playback finished: {self.published} messages')
+
+    def _wait_until_delivered(self) -> None:
+        """Before the node goes away, until every reliable subscriber has acknowledged the
+        last messages (a message still in retransmission would be lost with the process)."""
+        timeout = Duration(seconds=ACKNOWLEDGE_TIMEOUT_S)
+        for topic, publisher in self._publishers_by_topic.items():
+            if not publisher.wait_for_all_acked(timeout):
+                self.get_logger().warning(
+                    f'{topic}: not every subscriber confirmed the last messages within '
+                    f'{ACKNOWLEDGE_TIMEOUT_S} s'
+                )
 
     def stop(self) -> None:
         """Stop the playback thread and wait for it."""
