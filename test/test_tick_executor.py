@@ -209,3 +209,23 @@ def test_rclpys_executors_can_be_chosen_for_comparison():
             os.environ.pop(EXECUTOR_ENV, None)
         else:
             os.environ[EXECUTOR_ENV] = old
+
+
+def test_a_loop_timer_is_waited_on_at_any_period_and_other_slow_timers_are_background(
+    rclpy_context,
+):
+    from smc_stewart.nodes.tick_executor import SLOW_TIMER_PERIOD_S, TickExecutor, set_loop_timer
+
+    node = rclpy_context.create_node('tick_executor_loop_timer')
+    ticks = []
+    loop = set_loop_timer(node.create_timer(2 * SLOW_TIMER_PERIOD_S, lambda: ticks.append(1)))
+    diagnostics = node.create_timer(2 * SLOW_TIMER_PERIOD_S, lambda: None)
+    executor = TickExecutor()
+    executor.add_node(node)
+    try:
+        assert _spin_until(executor, lambda: len(ticks) >= 3)
+        assert loop in executor._tmrs and loop not in executor._slow_tmrs
+        assert diagnostics in executor._slow_tmrs and diagnostics not in executor._tmrs
+    finally:
+        executor.shutdown()
+        node.destroy_node()

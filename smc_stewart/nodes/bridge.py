@@ -62,7 +62,7 @@ from smc_stewart.nodes.common import (
     run_nodes,
 )
 from smc_stewart.nodes.markers import platform_markers
-from smc_stewart.nodes.tick_executor import set_polled, take_pending
+from smc_stewart.nodes.tick_executor import set_loop_timer, set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
 OPERATOR_HOLD_REASON = 'operator'  # /bridge/hold: the reason of the latched hold
@@ -186,7 +186,7 @@ class BridgeNode(GraphNode):
             # Poll for the lockstep deadlines; the tick itself is driven by command arrival.
             self.create_timer(min(s.timeout_s / 5, 0.02), self._lockstep_poll, clock=steady)
         else:
-            self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady)
+            set_loop_timer(self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady))
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         if s.markers_period_s > 0:
             self.create_timer(s.markers_period_s, self._publish_markers, clock=steady)

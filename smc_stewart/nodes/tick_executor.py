@@ -67,6 +67,7 @@ __all__ = [
     'SERVICE_POLL_PERIOD_S',
     'TickExecutor',
     'is_polled',
+    'set_loop_timer',
     'set_polled',
     'take_pending',
 ]
@@ -76,7 +77,8 @@ SERVICE_POLL_PERIOD_S = 0.05
 # One node's QoS events and guard conditions (rclpy's executor) are served this often (s),
 # the nodes in turn.
 HOUSEKEEPING_PERIOD_S = 0.25
-# Timers with a period of at least this (s) are background work (diagnostics, markers).
+# Timers with a period of at least this (s) are background work (diagnostics, markers),
+# unless marked as a loop's tick (set_loop_timer), which is waited on whatever its period.
 SLOW_TIMER_PERIOD_S = 0.01
 # Background work runs in the slack before the next fast timer, if its measured cost plus
 # this margin (s) fits; work deferred this long (s) runs anyway (an overloaded loop must still
@@ -94,6 +96,14 @@ BACKGROUND_STRETCH = 0.4
 DISPATCH_SLICE_S = 0.01
 
 _POLLED = '_smc_stewart_polled'  # attribute set on a Subscription by set_polled
+_LOOP_TIMER = '_smc_stewart_loop_timer'  # attribute set on a Timer by set_loop_timer
+
+
+def set_loop_timer(timer: Timer) -> Timer:
+    """Mark ``timer`` as a control loop's tick: the TickExecutor waits on it and keeps
+    background work out of its way at any period (a 100 Hz loop's 10 ms tick included)."""
+    setattr(timer, _LOOP_TIMER, True)
+    return timer
 
 
 def set_polled(subscription: Subscription, polled: bool = True) -> None:
@@ -106,6 +116,10 @@ def set_polled(subscription: Subscription, polled: bool = True) -> None:
     manager = intra_process.manager_of(subscription)
     if manager is not None:
         manager.set_polled(subscription, bool(polled))
+
+
+def _is_loop_timer(timer: Timer) -> bool:
+    return getattr(timer, _LOOP_TIMER, False)
 
 
 def is_polled(subscription: Subscription) -> bool:
@@ -490,8 +504,9 @@ class TickExecutor:
         self._subs = [s for node in self._nodes for s in node.subscriptions]
         timers = [t for node in self._nodes for t in node.timers]
         slow_ns = int(SLOW_TIMER_PERIOD_S * 1e9)
-        self._tmrs = [t for t in timers if t.timer_period_ns < slow_ns]
-        self._slow_tmrs = [t for t in timers if t.timer_period_ns >= slow_ns]
+        fast = [t.timer_period_ns < slow_ns or _is_loop_timer(t) for t in timers]
+        self._tmrs = [t for t, is_fast in zip(timers, fast, strict=True) if is_fast]
+        self._slow_tmrs = [t for t, is_fast in zip(timers, fast, strict=True) if not is_fast]
         shortest = min((t.timer_period_ns for t in self._tmrs), default=0)
         self._stretch_ns = int(BACKGROUND_STRETCH * shortest)
         self._owner = {
