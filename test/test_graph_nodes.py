@@ -59,6 +59,13 @@ def _send(ros_processes, *args, timeout=60):
     return rc, proc.stdout() + proc.stderr()
 
 
+def _cli(ros_processes, *args, timeout=60):
+    """Run one ``smc-stewart`` verb; its exit code and output."""
+    proc = ros_processes.python('-m', 'smc_stewart.cli', *args, name=args[0])
+    rc = proc.wait(timeout)
+    return rc, proc.stdout() + proc.stderr()
+
+
 @pytest.fixture
 def graph(ros_processes, tmp_path):
     launch = _launch(ros_processes, tmp_path)
@@ -134,10 +141,9 @@ def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
     # Every limb holds, not only the dead one: motor currents all zero.
     effort = np.array(hold['effort']).reshape(6, 2)
     assert np.all(effort[:, 0] == 0.0)
-    # Re-enable is refused while limb 3 is silent, and says why.
-    answer = _probe(ros_processes, 'enable')
-    assert answer['ok'] and answer['success'] is False
-    assert '[3]' in answer['message']
+    # Re-enable is refused while limb 3 is silent, and says why (the operator verb).
+    rc, text = _cli(ros_processes, 'enable')
+    assert rc == 1 and text.startswith('refused:') and '[3]' in text, text
     # A new controller for limb 3: still held until the explicit re-enable, which then works
     # and the platform resumes where it stood (bumpless: no jump of the measured pose).
     ros_processes.python(
@@ -284,3 +290,32 @@ def test_a_node_that_raises_in_the_composed_graph_stops_alone_and_the_limbs_hold
     ), graph.describe()
     graph.send(signal.SIGINT)
     assert graph.wait(30) == 0, graph.describe()
+
+
+def test_operator_verbs_hold_enable_and_show_the_status(ros_processes, graph):
+    """`smc-stewart hold / enable / status`, the operator's verbs without the ROS tools."""
+    rc, text = _cli(ros_processes, 'status', '--wait', '20')
+    assert rc == 0, text
+    assert re.search(r'^bridge +OK running \(lockstep, 1000 Hz', text, re.M), text
+    assert 'lockstep: commands on time' in text, text
+    assert len(re.findall(r'^[1-6] +OK +smc_dob_dual +\d', text, re.M)) == 6, text
+    rc, text = _cli(ros_processes, 'hold')
+    assert rc == 0 and text.startswith('granted: holding: operator'), text
+    rc, text = _cli(ros_processes, 'status', '--wait', '20', '--json')
+    assert rc == 1, text  # holding
+    bridge = json.loads(text[: text.rindex('}') + 1])['bridge']
+    assert bridge['values']['state'] == 'holding' and 'operator' in bridge['message'], bridge
+    rc, text = _send(ros_processes, '1e-5', '0', '0.3', '0', '0', '0')
+    assert rc == 1 and 'hold' in text, text  # a held platform refuses motion
+    rc, text = _cli(ros_processes, 'enable')
+    assert rc == 0 and text.startswith('granted:'), text
+    assert wait_for(lambda: _cli(ros_processes, 'status', '--wait', '20')[0] == 0, 60.0)
+    rc, text = _send(ros_processes, '1e-5', '0', '0.3', '0', '0', '0')
+    assert rc == 0, text
+
+
+def test_operator_verbs_say_when_no_bridge_answers(ros_processes):
+    rc, text = _cli(ros_processes, 'enable', '--timeout', '1')
+    assert rc == 3 and 'no bridge answers /bridge/enable' in text, text
+    rc, text = _cli(ros_processes, 'status', '--wait', '1')
+    assert rc == 3 and 'bridge      no report' in text, text

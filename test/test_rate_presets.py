@@ -61,3 +61,28 @@ def test_at_2khz_the_dual_stage_tracks_a_thesis_sigmoid_as_at_1khz(params_2khz):
     v = res.voltage_v[0, res.window]  # the piezo never runs out of stroke in the move
     assert params_2khz['plant.piezo.voltage_min_v'] < v.min()
     assert v.max() < params_2khz['plant.piezo.voltage_max_v']
+
+
+SEPARATE = config_dir() / 'presets' / 'separate_processes.yaml'
+
+
+def test_the_separate_processes_preset_is_a_synthesized_design_stable_with_plant_errors():
+    """One process per node runs slower than the composed graph (docs/realtime.md): the
+    preset is `design --synthesize` at its rate, every loop stable also 30 % off."""
+    params = load_params(('system', 'limb'), [SEPARATE])
+    rate_hz = params['rate_hz']
+    assert 250.0 <= rate_hz < 1000.0
+    assert load_param_file(SEPARATE) == synthesize_parameters(
+        load_params(('system', 'limb')), rate_hz
+    )
+    report = check_stable(params, rate_hz)
+    assert all(loop.stable for loop in report.loops.values()), report
+    for name in ('macro_mass_x0.7', 'macro_mass_x1.3', 'micro_gain_x0.7', 'micro_gain_x1.3'):
+        assert report.loops[name].stable, name
+
+
+def test_at_the_separate_processes_rate_the_dual_stage_still_tracks_a_thesis_sigmoid():
+    params = load_params(('system', 'limb'), [SEPARATE])
+    dual, _ = _sigmoid_rms(params, 'dual_stage', 1.0e-3)
+    single, _ = _sigmoid_rms(params, 'single_stage', 1.0e-3)
+    assert single > 5.0 * dual

@@ -4,7 +4,8 @@
   with the bridge's reason when refused (e.g. a limb still silent), 3 when no bridge answers.
 - ``smc-stewart hold``: calls ``/bridge/hold`` (operator stop: every limb holds now, latched
   until ``enable``); same exit codes.
-- ``smc-stewart status [--wait S] [--json]``: one screen from ``/diagnostics``: the bridge's
+- ``smc-stewart status [--wait S] [--json]``: one screen from ``/diagnostics`` (as soon as every
+  node has reported, or after ``--wait`` with what came): the bridge's
   state and rate, the loop's on-time and held ratios, jitter, latency and CPU per tick, the
   trajectory's last verdicts, and per limb the tracking error and saturation counts. Exit 0
   when the bridge reports running, 1 when it holds or waits, 3 when it reports nothing.
@@ -38,8 +39,9 @@ def register(subparsers) -> None:
         'the loop timing, the trajectory and every limb (tracking error, saturation).',
     )
     status.add_argument(
-        '--wait', type=float, default=3.0, metavar='S',
-        help='listen this long (default 3 s; reports come every second)',
+        '--wait', type=float, default=5.0, metavar='S',
+        help='listen at most this long for every node to report (default 5 s; reports come '
+        'every second)',
     )  # fmt: skip
     status.add_argument('--json', action='store_true', help='print the reports as JSON')
     status.set_defaults(func=run_status)
@@ -98,8 +100,11 @@ def call_bridge(args: argparse.Namespace, service_name: str) -> int:
     return EXIT_OK if result.success else EXIT_REFUSED
 
 
-def collect_diagnostics(ros_args: list[str], wait_s: float) -> dict[str, dict]:
-    """The newest report of every status on ``/diagnostics`` within ``wait_s``:
+def collect_diagnostics(
+    ros_args: list[str], wait_s: float, complete=lambda reports: False
+) -> dict[str, dict]:
+    """The newest report of every status on ``/diagnostics``, listening for at most
+    ``wait_s``, or until ``complete(reports)`` (checked after each message):
     ``{name: {'level': int, 'message': str, 'values': {key: str}}}``."""
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -118,7 +123,7 @@ def collect_diagnostics(ros_args: list[str], wait_s: float) -> dict[str, dict]:
     client = _Client('smc_stewart_status', ros_args)
     try:
         client.node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, on_diag, 50)
-        client.spin_until(lambda: False, wait_s)
+        client.spin_until(lambda: complete(reports), wait_s)
     finally:
         client.close()
     return reports
@@ -129,6 +134,10 @@ def _float(values: dict, key: str) -> float:
         return float(values.get(key, 'nan'))
     except ValueError:
         return float('nan')
+
+
+def _fixed(value: float, digits: int) -> str:
+    return 'n/a' if value != value else f'{value:.{digits}f}'
 
 
 def _nm(value_m: float) -> str:
@@ -158,14 +167,22 @@ def status_screen(reports: dict[str, dict]) -> str:
         late = _float(v, 'ticks_commands_late')
         ticks = on_time + late
         held = _float(v, 'ticks_held')
-        lines.append(
-            f'loop        on time {_float(v, "window_on_time_ratio"):.4f} last second, '
-            f'{on_time / ticks if ticks else float("nan"):.5f} since start; held '
-            f'{held / ticks if ticks else float("nan"):.4f}; jitter p99 '
-            f'{_float(v, "period_jitter_p99_us"):.0f} us; command latency p99 '
-            f'{_float(v, "command_latency_p99_us"):.0f} us; CPU {_float(v, "cpu_per_tick_us"):.0f} '
-            'us per tick'
-        )
+        since_start = on_time / ticks if ticks else float('nan')
+        held_ratio = held / ticks if ticks else float('nan')
+        if v.get('mode') == 'lockstep':  # wall-clock timing means nothing there
+            lines.append(
+                f'loop        lockstep: commands on time {_fixed(since_start, 5)} since start; '
+                f'held {_fixed(held_ratio, 4)}; command latency p99 '
+                f'{_fixed(_float(v, "command_latency_p99_us"), 0)} us (wall clock)'
+            )
+        else:
+            lines.append(
+                f'loop        on time {_fixed(_float(v, "window_on_time_ratio"), 4)} last '
+                f'window, {_fixed(since_start, 5)} since start; held {_fixed(held_ratio, 4)}; '
+                f'jitter p99 {_fixed(_float(v, "period_jitter_p99_us"), 0)} us; command '
+                f'latency p99 {_fixed(_float(v, "command_latency_p99_us"), 0)} us; CPU '
+                f'{_fixed(_float(v, "cpu_per_tick_us"), 0)} us per tick'
+            )
     trajectory = reports.get('trajectory')
     if trajectory is not None:
         v = trajectory['values']
@@ -200,8 +217,22 @@ def status_screen(reports: dict[str, dict]) -> str:
     return '\n'.join(lines)
 
 
+def graph_reported(reports: dict[str, dict]) -> bool:
+    """Every node of the graph has reported: the bridge, the trajectory and as many limb
+    controllers as the bridge has limbs."""
+    bridge = reports.get('bridge')
+    if bridge is None or 'trajectory' not in reports:
+        return False
+    try:
+        n_limbs = len(json.loads(bridge['values'].get('command_age_periods', '[]')))
+    except ValueError:
+        n_limbs = 0
+    controllers = sum(name.startswith('limb_controller_') for name in reports)
+    return controllers >= max(n_limbs, 1)
+
+
 def run_status(args: argparse.Namespace) -> int:
-    reports = collect_diagnostics(_ros_args(args), args.wait)
+    reports = collect_diagnostics(_ros_args(args), args.wait, graph_reported)
     if args.json:
         print(json.dumps(reports, indent=2, sort_keys=True))
     else:

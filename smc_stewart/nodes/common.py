@@ -218,6 +218,7 @@ def run_nodes(
     intra_process_delivery: bool = False,
     on_node_fault: Callable[[list[Node], Node, str, RunState], None] | None = None,
     on_ready: Callable[[list[Node]], None] | None = None,
+    realtime_priority: int | None = None,
 ) -> int:
     """The ros2/demos main() shape for one or several nodes on one executor.
 
@@ -234,8 +235,10 @@ def run_nodes(
     set ``state.exit_code``). Without it, an exception ends the process.
 
     Before the loop runs, the objects built at start-up are moved out of the garbage
-    collector's reach (:func:`prepare_loop`), so a collection never walks them mid-loop, and
-    ``on_ready(nodes)`` is called (the composed container sets its scheduling there).
+    collector's reach (:func:`prepare_loop`), then, if the first node runs in real time
+    (``use_sim_time`` false), the executor's thread gets the real-time settings of
+    :func:`realtime_scheduling` at ``realtime_priority`` (None: the environment's
+    :func:`realtime_priority_from_env`), and ``on_ready(nodes)`` is called.
     """
     if not init_ros(sys.argv if argv is None else argv):  # argv[0] is the program
         return 0
@@ -259,6 +262,11 @@ def run_nodes(
             nodes.append(node)
             executor.add_node(node)
         prepare_loop()
+        if nodes and not nodes[0].get_parameter('use_sim_time').value:
+            priority = (
+                realtime_priority_from_env() if realtime_priority is None else realtime_priority
+            )
+            nodes[0].get_logger().info(f'executor: {realtime_scheduling(priority)}')
         if on_ready is not None:
             on_ready(nodes)
         executor.spin()
@@ -287,15 +295,38 @@ def run_nodes(
 
 
 PR_SET_TIMERSLACK = 29  # prctl(2) option: this thread's timer slack (ns)
+# SCHED_FIFO priority of a graph process's executor in real time (0: normal scheduling),
+# unless the environment says SMC_STEWART_REALTIME_PRIORITY=N (0..99).
+REALTIME_PRIORITY_ENV = 'SMC_STEWART_REALTIME_PRIORITY'
+DEFAULT_REALTIME_PRIORITY = 50
+
+
+def realtime_priority_from_env() -> int:
+    """The SCHED_FIFO priority for real time: ``$SMC_STEWART_REALTIME_PRIORITY`` (0..99; an
+    empty value means 0) or :data:`DEFAULT_REALTIME_PRIORITY`."""
+    text = os.environ.get(REALTIME_PRIORITY_ENV)
+    if text is None:
+        return DEFAULT_REALTIME_PRIORITY
+    try:
+        priority = int(text or 0)
+    except ValueError:
+        raise ConfigError(
+            f'${REALTIME_PRIORITY_ENV} = {text!r}: must be an integer 0..99'
+        ) from None
+    if not 0 <= priority <= 99:
+        raise ConfigError(f'${REALTIME_PRIORITY_ENV} = {text!r}: must be 0..99')
+    return priority
 
 
 def realtime_scheduling(priority: int) -> str:
-    """Real-time settings of the calling thread (the executor's): timer slack 1 ns (the
-    kernel's default 50 us lets a timer wake that much late) and, if ``priority`` > 0,
-    ``SCHED_FIFO`` at that priority (as ros2_control's node does; needs root or
-    CAP_SYS_NICE; the kernel's real-time throttling still leaves 5 % of each second to the
-    rest). Threads created afterwards inherit both. A sentence saying what took effect (and
-    why not, if the priority was refused), for the log.
+    """Real-time settings of this process: timer slack 1 ns for the calling thread (the
+    executor's; the kernel's default 50 us lets a timer wake that much late) and, if
+    ``priority`` > 0, ``SCHED_FIFO`` at that priority (as ros2_control's node does; needs
+    root or CAP_SYS_NICE; the kernel's real-time throttling still leaves 5 % of each second
+    to the rest) for every thread of the process: the middleware's receive threads are the
+    ones that wake the executor when a message comes, so they must not wait behind other
+    processes' work either. Threads created afterwards inherit it. A sentence saying what
+    took effect (and why not, if the priority was refused), for the log.
     """
     import ctypes
 
@@ -305,12 +336,31 @@ def realtime_scheduling(priority: int) -> str:
         if libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0:
             done.append('timer slack 1 ns')
     if priority > 0:
+        param = os.sched_param(priority)
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            done.append(f'SCHED_FIFO priority {priority}')
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
         except (PermissionError, OSError, AttributeError) as exc:
             done.append(f'SCHED_FIFO priority {priority} refused ({exc}): normal scheduling')
+        else:
+            threads = 1 + sum(_set_fifo(int(tid), param) for tid in _other_threads())
+            done.append(f'SCHED_FIFO priority {priority} ({threads} threads)')
     return ', '.join(done) or 'no real-time settings available on this system'
+
+
+def _other_threads() -> list[str]:
+    try:
+        tids = os.listdir('/proc/self/task')
+    except OSError:
+        return []
+    return [tid for tid in tids if int(tid) != threading.get_native_id()]
+
+
+def _set_fifo(tid: int, param) -> bool:
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+    except OSError:  # the thread ended meanwhile
+        return False
+    return True
 
 
 def prepare_loop() -> None:

@@ -18,7 +18,6 @@ This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart
 
 from __future__ import annotations
 
-import os
 import sys
 from functools import partial
 
@@ -27,16 +26,18 @@ import rclpy
 from smc_stewart.nodes import intra_process
 from smc_stewart.nodes.bridge import BridgeNode
 from smc_stewart.nodes.bridge import _shutdown as bridge_shutdown
-from smc_stewart.nodes.common import RunState, parse_node_args, realtime_scheduling, run_nodes
+from smc_stewart.nodes.common import (
+    DEFAULT_REALTIME_PRIORITY,
+    REALTIME_PRIORITY_ENV,
+    RunState,
+    parse_node_args,
+    run_nodes,
+)
 from smc_stewart.nodes.limb_controller import LimbControllerNode
 from smc_stewart.nodes.messages import N_LIMBS
 from smc_stewart.nodes.trajectory import TrajectoryNode
 
 EXIT_BRIDGE_FAILED = 1
-# SCHED_FIFO priority of the container's executor in real time (0: normal scheduling), unless
-# the environment says SMC_STEWART_REALTIME_PRIORITY=N; see common.realtime_scheduling.
-REALTIME_PRIORITY_ENV = 'SMC_STEWART_REALTIME_PRIORITY'
-REALTIME_PRIORITY = int(os.environ.get(REALTIME_PRIORITY_ENV, '50') or 0)
 
 
 def _add_arguments(parser) -> None:
@@ -50,10 +51,11 @@ def _add_arguments(parser) -> None:
     parser.add_argument(
         '--realtime-priority',
         type=int,
-        default=REALTIME_PRIORITY,
+        default=None,
         metavar='N',
         help='in real time, run the executor with SCHED_FIFO at priority N (1-99; 0: normal '
-        f'scheduling; default {REALTIME_PRIORITY}, or ${REALTIME_PRIORITY_ENV}), if the system '
+        f'scheduling; default {DEFAULT_REALTIME_PRIORITY}, or ${REALTIME_PRIORITY_ENV}), if the '
+        'system '
         'allows it (lockstep never: its loop never idles)',
     )
 
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
         argv,
         add_arguments=_add_arguments,
     )
-    if not 0 <= options.realtime_priority <= 99:
+    if options.realtime_priority is not None and not 0 <= options.realtime_priority <= 99:
         print('smc_stewart_composed: --realtime-priority must be 0..99', file=sys.stderr)
         return 2
     delivery = intra_process.intra_process_enabled(options.intra_process)
@@ -98,19 +100,13 @@ def main(argv=None) -> int:
     factories += [partial(LimbControllerNode, limb=i) for i in range(1, N_LIMBS + 1)]
     factories.append(TrajectoryNode)
 
-    def schedule(nodes) -> None:
-        bridge = next(n for n in nodes if isinstance(n, BridgeNode))
-        lockstep = bool(bridge.get_parameter('use_sim_time').value)
-        done = realtime_scheduling(0 if lockstep else options.realtime_priority)
-        bridge.get_logger().info(f'container: {done}')
-
     return run_nodes(
         factories,
         args,
         on_shutdown=bridge_shutdown,
         intra_process_delivery=delivery,
         on_node_fault=on_node_fault,
-        on_ready=schedule,
+        realtime_priority=options.realtime_priority,
     )
 
 
