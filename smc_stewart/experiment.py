@@ -122,7 +122,7 @@ def write_overrides(path: Path, scenario: DemoScenario, realtime: bool = False) 
 class _Driver:
     """The demo's own node: schedules setpoints, starts the clock, follows progress."""
 
-    def __init__(self, ros_args: Sequence[str]) -> None:
+    def __init__(self, ros_args: Sequence[str], follow_references: bool = True) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
         from geometry_msgs.msg import PoseStamped
@@ -151,11 +151,15 @@ class _Driver:
         # subscription to the per-tick topics, which would cost their publishers a send each.
         self.bridge: dict[str, str] = {}
         self.node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diagnostics, 50)
+        # follow_references: the newest reference stamp (the real-time end, and the lockstep
+        # end of a graph of separate processes); one send a tick for its publisher.
+        self.follow_references = follow_references
         self.reference_ns = -1
-        newest_only = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(
-            JointState, m.LIMBS_REFERENCE, self._on_reference, newest_only
-        )
+        if follow_references:
+            newest_only = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            self.node.create_subscription(
+                JointState, m.LIMBS_REFERENCE, self._on_reference, newest_only
+            )
         self.setpoints = self.node.create_publisher(PoseStamped, m.POSE_SETPOINT, m.SETPOINT_QOS)
         self.start_client = self.node.create_client(Trigger, m.START_SERVICE)
         self._pose_type = PoseStamped
@@ -188,8 +192,12 @@ class _Driver:
         The bridge reports the end only once the six commands of the last tick are in (its
         state and poses were published before them); the trajectory's reference after the
         last tick is seen here. Only then is the bag the same on every run: stopping the
-        graph earlier loses whichever message was still to be published.
+        graph earlier loses whichever message was still to be published. Composed (without
+        ``follow_references``), the trajectory's reference is published in the same executor
+        turn, before the bridge has the commands that end it.
         """
+        if not self.follow_references:
+            return self.bridge_finished
         return self.bridge_finished and self.reference_ns >= end_ns + period_ns
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
@@ -316,7 +324,9 @@ def run_demo(
     files = [*map(str, params_files), str(overrides)]
     logs = out_dir / 'logs'
     topics = [t for t in RECORDED_TOPICS if not (realtime and t == '/clock')]
-    recorder = ProcessSpec(
+    # Composed, the recorder is a node of the container (its messages handed over in the
+    # process, as rosbag2's composable recorder); otherwise a process of its own.
+    recorders = [] if composed else [ProcessSpec(
         'recorder',
         'smc_stewart.nodes.recorder',
         [
@@ -325,12 +335,12 @@ def run_demo(
             '-p', f'use_sim_time:={"false" if realtime else "true"}',
             '-p', f'topics:={json.dumps(topics)}',
         ],
-    )  # fmt: skip
+    )]  # fmt: skip
     specs = graph_specs(
         files, lockstep=not realtime, backend=backend, mode=mode, composed=composed,
-        intra_process=intra_process,
+        intra_process=intra_process, record=(bag_dir, topics) if composed else None,
     )  # fmt: skip
-    recorder_proc = GraphProcesses([recorder], log_dir=logs)
+    recorder_proc = GraphProcesses(recorders, log_dir=logs)
     graph = GraphProcesses(specs, log_dir=logs)
     driver = None
     wall_start = time.monotonic()
@@ -339,9 +349,9 @@ def run_demo(
     try:
         recorder_proc.start()
         graph.start()
-        driver = _Driver(ros_args)
+        driver = _Driver(ros_args, follow_references=realtime or not composed)
         log(
-            f'graph: {len(specs)} process(es) + recorder, '
+            f'graph: {len(specs)} process(es){"" if composed else " + recorder"}, '
             f'{"real time" if realtime else "lockstep"} at {rate_hz:g} Hz; '
             f'scenario {scenario.end_s:.2f} s'
         )

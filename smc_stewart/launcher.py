@@ -77,14 +77,19 @@ def graph_specs(
     log_level: str | None = None,
     bridge_params: Sequence[str] = (),
     intra_process: bool | None = None,
+    record: tuple[str | os.PathLike, Sequence[str]] | None = None,
 ) -> list[ProcessSpec]:
     """The processes of the whole graph, bridge first.
 
     ``intra_process`` (composed only): hand messages between the nodes directly (True), send
     them through DDS (False), or leave it to ``SMC_STEWART_INTRA_PROCESS`` (None: on).
+    ``record`` (composed only): ``(bag directory, topics)`` for a recorder node in the
+    container (topics empty: every topic).
     """
     if intra_process is not None and not composed:
         raise ValueError('intra_process applies to the composed graph only')
+    if record is not None and not composed:
+        raise ValueError('record applies to the composed graph only')
     common: list[str] = []
     for path in params_files:
         common += ['--params-file', str(Path(path).resolve())]
@@ -109,6 +114,11 @@ def graph_specs(
         if mode:
             args += ['-p', f'mode:={mode}']
         app = [] if intra_process is None else ['--intra-process', 'on' if intra_process else 'off']
+        if record is not None:
+            bag_dir, topics = record
+            app += ['--record', str(Path(bag_dir).resolve())]
+            for topic in topics:
+                app += ['--record-topic', topic]
         return [ProcessSpec('graph', 'smc_stewart.nodes.composed', args, app)]
     specs = [
         ProcessSpec('bridge', 'smc_stewart.nodes.bridge', bridge),

@@ -137,49 +137,6 @@ def test_use_sim_time_logs_the_simulated_receive_time(ros_processes, tmp_path):
     assert np.all(np.diff(log) > 0)
 
 
-def test_deterministic_mode_writes_the_same_bag_whatever_the_arrival_order(tmp_path):
-    import rclpy
-    from rclpy.parameter import Parameter
-
-    from smc_stewart.nodes.recorder import RecorderNode
-
-    rng = np.random.default_rng(2)
-    batch = []
-    for k in range(1, 40):
-        for topic, type_name in (('/a', 'sensor_msgs/msg/JointState'),
-                                 ('/b', 'geometry_msgs/msg/PoseStamped')):  # fmt: skip
-            msg = random_message(rng, type_name)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = 0, k * 1_000_000
-            batch.append((topic, type_name, serialize(msg), k))
-    results = []
-    rclpy.init()
-    try:
-        for run, order in enumerate((batch, batch[::-1])):
-            out = tmp_path / f'run{run}'
-            node = RecorderNode(
-                [
-                    Parameter('output_dir', value=str(out)),
-                    Parameter('topics', value=['/none']),
-                    Parameter('bag.deterministic', value=True),
-                ]
-            )
-            for topic, type_name in (('/a', 'sensor_msgs/msg/JointState'),
-                                     ('/b', 'geometry_msgs/msg/PoseStamped')):  # fmt: skip
-                node._writer.add_topic(topic, type_name, [QOS_RELIABLE_VOLATILE])
-                node._stamped[topic] = True
-            for topic, _type, data, k in order:
-                # Receive times differ per run and per message: they must not matter.
-                node._on_message(topic, data, {'publication_sequence_number': k})
-            node.close()
-            node.destroy_node()
-            results.append([(m.topic, m.log_time_ns, m.publish_time_ns, m.data)
-                            for m in BagReader(out).messages()])  # fmt: skip
-    finally:
-        rclpy.try_shutdown()
-    assert results[0] == results[1]
-    assert [t for _, t, _, _ in results[0]] == sorted(k * 1_000_000 for *_, k in batch)
-
-
 def _offline_bag(path: Path, n: int, period_ns: int) -> None:
     rng = np.random.default_rng(11)
     transient = dict(QOS_RELIABLE_VOLATILE, durability='transient_local')

@@ -69,3 +69,23 @@ def test_a_subscriber_outside_the_process_gets_every_message(ros_processes):
     assert got == [float(k) for k in range(1, COUNT + BURST + 1)]
     # Locally the listeners still see the depth-10 queue semantics.
     assert result['raw'][-DEPTH:] == [float(k) for k in range(COUNT + BURST - DEPTH + 1, 61)]
+
+
+@pytest.mark.parametrize('mode', ['on', 'off'])
+def test_a_recorder_in_the_process_records_every_message_once(ros_processes, tmp_path, mode):
+    """Composed, the recorder takes the messages where they are published (not through a
+    depth-limited queue, not twice through DDS); its bag is written by a child process."""
+    from smc_stewart.bag.reader import BagReader
+    from smc_stewart.nodes import cdr
+
+    bag = tmp_path / 'bag'
+    result = _probe(ros_processes, mode, '--record', str(bag))
+    if mode == 'on':
+        assert result['dds_subscription_count'] == 0  # the recorder is not matched in DDS
+    messages = list(BagReader(bag).messages())
+    numbers = [m for m in messages if m.topic == '/ipc/numbers']
+    layout = cdr.JointStateLayout(['k'], n_position=1)
+    positions = [float(layout.decode(m.data).position[0]) for m in numbers]
+    assert positions == [float(k) for k in range(1, COUNT + BURST + 1)]  # all, in order, once
+    latched = [m for m in messages if m.topic == '/ipc/latched']
+    assert len(latched) == 1  # published before the recorder existed: its latched history

@@ -315,7 +315,7 @@ class BridgeNode(GraphNode):
         enabled = self._watchdog.motion_allowed
         if enabled != self._enabled_state:
             self._enabled_state = enabled
-            self._enabled_pub.publish(Bool(data=enabled))
+            self._enabled_pub.publish(m.enabled_bytes(enabled))
 
     # ---- commands and lockstep ------------------------------------------------------------
 

@@ -448,6 +448,12 @@ def encode_diagnostic_status(status) -> bytes:
     return bytes(w.data)
 
 
+def encode_bool(value: bool) -> bytes:
+    """std_msgs/Bool, padded with zeros to a multiple of 4 bytes as Fast DDS sends it (rclpy's
+    ``serialize_message`` leaves those padding bytes unwritten: not the same bytes twice)."""
+    return ENCAPSULATION_CDR_LE + (b'\x01' if value else b'\x00') + bytes(3)
+
+
 def encode_diagnostic_array(stamp_ns: int, frame_id: str, statuses) -> bytes:
     """diagnostic_msgs/DiagnosticArray (header stamp and frame, the statuses as in
     :func:`encode_diagnostic_status`)."""

@@ -22,9 +22,11 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.time_source import TimeSource
 
 from smc_stewart.core.params import ConfigError, load_params
 from smc_stewart.nodes import intra_process
+from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 # Parameters that may change while the node runs; everything else is fixed at start because
 # it sizes or parametrises core objects (a live change would be silently ignored otherwise).
@@ -48,7 +50,20 @@ class GraphNode(Node):
         manager = intra_process.manager_for(self.context)
         if manager is not None:
             manager.add_subscription(self, subscription)
+            if isinstance(getattr(callback, '__self__', None), TimeSource):
+                # The node's own /clock subscription (use_sim_time): composed, the clock is
+                # set when it is read (get_clock), not for every tick's /clock in every node.
+                self._time_source_subscription = subscription
+                set_polled(subscription)
         return subscription
+
+    def get_clock(self):
+        """The node's clock; composed under ``use_sim_time``, first set to the newest
+        ``/clock`` handed over in the process."""
+        subscription = getattr(self, '_time_source_subscription', None)
+        if subscription is not None:
+            take_pending(subscription)
+        return super().get_clock()
 
     def destroy_publisher(self, publisher) -> bool:
         if isinstance(publisher, intra_process.IntraProcessPublisher):

@@ -10,10 +10,13 @@ This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart
   (a recorder, ``ros2 topic echo``, a node on another host) is matched for, and that
   subscriber gets every message. ``--intra-process off`` (or ``SMC_STEWART_INTRA_PROCESS=off``)
   sends every message through DDS, as separate processes do, for comparison.
+- ``--record DIR``: a recorder node in the same process (as rosbag2's composable recorder),
+  its messages handed over in the process, the bag written by a child process.
 - A node whose callback raises is stopped alone: the executor logs the error naming it and
-  the bridge holds every limb at once, naming the node (a stopped controller would in any
-  case go stale and trip the watchdog). If the bridge itself raised, its limbs are put in
-  the hold and the process exits with code 1: nothing would tick any more.
+  (unless it is the recorder) the bridge holds every limb at once, naming the node (a
+  stopped controller would in any case go stale and trip the watchdog). If the bridge
+  itself raised, its limbs are put in the hold and the process exits with code 1: nothing
+  would tick any more.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import sys
 from functools import partial
 
 import rclpy
+from rclpy.parameter import Parameter
 
 from smc_stewart.nodes import intra_process
 from smc_stewart.nodes.bridge import BridgeNode
@@ -35,6 +39,7 @@ from smc_stewart.nodes.common import (
 )
 from smc_stewart.nodes.limb_controller import LimbControllerNode
 from smc_stewart.nodes.messages import N_LIMBS
+from smc_stewart.nodes.recorder import RecorderNode
 from smc_stewart.nodes.trajectory import TrajectoryNode
 
 EXIT_BRIDGE_FAILED = 1
@@ -58,12 +63,28 @@ def _add_arguments(parser) -> None:
         'system '
         'allows it (lockstep never: its loop never idles)',
     )
+    parser.add_argument(
+        '--record',
+        metavar='DIR',
+        default=None,
+        help='also record into the bag directory DIR, with a recorder node in this process '
+        '(its messages handed over in the process, the bag written by a child process)',
+    )
+    parser.add_argument(
+        '--record-topic',
+        action='append',
+        default=[],
+        metavar='TOPIC',
+        help='with --record: record this topic (repeatable; default every topic)',
+    )
 
 
 def on_node_fault(nodes, node, reason: str, state: RunState) -> None:
     """The container's answer to a node whose callback raised (module docstring)."""
     bridge = next((n for n in nodes if isinstance(n, BridgeNode)), None)
     name = node.get_name()
+    if isinstance(node, RecorderNode):
+        return  # the recording stops (logged by the executor); the platform is not concerned
     if node is bridge or bridge is None:
         if bridge is not None:
             bridge.safe_stop()
@@ -71,6 +92,24 @@ def on_node_fault(nodes, node, reason: str, state: RunState) -> None:
         rclpy.try_shutdown()
         return
     bridge.hold_for(f'node {name} stopped: {reason}')
+
+
+def in_process_recorder(output_dir: str, topics: list[str]) -> RecorderNode:
+    """The container's recorder: created last, so it finds every topic of the graph at once;
+    it takes this process's messages where they are published and its bag is written by a
+    child process (nodes/recorder.py), so the loop only hands the messages over."""
+    overrides = [Parameter('output_dir', Parameter.Type.STRING, str(output_dir))]
+    if topics:
+        overrides.append(Parameter('topics', Parameter.Type.STRING_ARRAY, list(topics)))
+    return RecorderNode(overrides, recording_in_child_process=True)
+
+
+def shutdown(nodes) -> None:
+    """The bridge holds the drives first; then the recorder closes its bag."""
+    bridge_shutdown(nodes)
+    for node in nodes:
+        if isinstance(node, RecorderNode):
+            node.close()
 
 
 def main(argv=None) -> int:
@@ -99,11 +138,13 @@ def main(argv=None) -> int:
     factories = [BridgeNode]
     factories += [partial(LimbControllerNode, limb=i) for i in range(1, N_LIMBS + 1)]
     factories.append(TrajectoryNode)
+    if options.record:
+        factories.append(partial(in_process_recorder, options.record, options.record_topic))
 
     return run_nodes(
         factories,
         args,
-        on_shutdown=bridge_shutdown,
+        on_shutdown=shutdown,
         intra_process_delivery=delivery,
         on_node_fault=on_node_fault,
         realtime_priority=options.realtime_priority,

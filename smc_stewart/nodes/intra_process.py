@@ -68,6 +68,8 @@ __all__ = [
 
 LOG = logging.getLogger(__name__)
 INTRA_PROCESS_ENV = 'SMC_STEWART_INTRA_PROCESS'  # on (default) | off
+# Key of the message info (callbacks WithMessageInfo) of a message handed over in the process.
+DELIVERED_IN_PROCESS = 'delivered_in_process'
 PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 # The participant profile of a composed process: this participant does not match its own
 # readers and writers (Fast DDS >= 2.10 participant property).
@@ -257,8 +259,12 @@ class IntraProcessPublisher:
 
     def get_subscription_count(self) -> int:
         """Subscriptions matched in DDS (outside this process, at most OUTSIDE_CHECK_NS old)
-        plus those of this process."""
-        return self.outside_subscribers(time.monotonic_ns()) + len(self.local)
+        plus those of this process and the taps that want the topic."""
+        return (
+            self.outside_subscribers(time.monotonic_ns())
+            + len(self.local)
+            + self._manager.taps_wanting(self.topic)
+        )
 
     def publish(self, msg) -> None:
         if not isinstance(msg, (bytes, self.msg_type)):
@@ -284,6 +290,9 @@ class IntraProcessManager:
         self.on_callback_error: Callable[[Any, BaseException], None] | None = None
         self.dispatched = 0
         self.callback_errors = 0
+        # Taps: (node, function(publisher, message, info), wants(topic)) called with every
+        # message published in the process, where it is published (the composed recorder).
+        self._taps: list[tuple[Any, Callable, Callable[[str], bool]]] = []
 
     # ---- registry --------------------------------------------------------------------
 
@@ -339,6 +348,36 @@ class IntraProcessManager:
             if local.node is node:
                 local.alive = False
                 local.buffer.clear()
+        self.remove_tap(node)
+
+    def add_tap(
+        self,
+        node,
+        tap: Callable[[IntraProcessPublisher, Any, dict], None],
+        wants: Callable[[str], bool],
+    ) -> None:
+        """Call ``tap(publisher, message, info)`` with every message published in this
+        process, as it is published (before any subscription has it); a publisher counts the
+        tap as a subscription of the topics it ``wants`` (``get_subscription_count``). For a
+        recorder: it sees every message, whatever a queue's depth. A tap that raises is
+        removed (its node reported as a callback error); the publisher is not concerned."""
+        self._taps.append((node, tap, wants))
+
+    def remove_tap(self, node) -> None:
+        self._taps = [entry for entry in self._taps if entry[0] is not node]
+
+    def latched(self, topic: str) -> list[tuple[IntraProcessPublisher, Any, dict]]:
+        """What a late-joining transient-local subscription of ``topic`` would get from this
+        process's publishers: their kept history, oldest first, per publisher."""
+        return [
+            (pub, msg, info)
+            for pub in self._publishers.get(topic, [])
+            if pub.history is not None
+            for msg, info in pub.history
+        ]
+
+    def taps_wanting(self, topic: str) -> int:
+        return sum(1 for _, _, wants in self._taps if wants(topic))
 
     def local_subscription(self, subscription) -> _LocalSubscription | None:
         return self._subscriptions.get(id(subscription))
@@ -356,9 +395,19 @@ class IntraProcessManager:
             'received_timestamp': now_ns,
             'publication_sequence_number': pub.sequence,
             'reception_sequence_number': pub.sequence,
+            DELIVERED_IN_PROCESS: True,
         }
         if pub.history is not None:
             pub.history.append((msg, info))
+        for node, tap, _ in self._taps:
+            try:
+                tap(pub, msg, info)
+            except Exception as exc:  # the tap's node fails, not the publisher
+                self.remove_tap(node)
+                self.callback_errors += 1
+                if self.on_callback_error is None:
+                    raise
+                self.on_callback_error(node, exc)
         if pub.local:
             self._hand_all(pub, msg, info)
         if pub.history is not None or pub.outside_subscribers(time.monotonic_ns()):
@@ -374,6 +423,9 @@ class IntraProcessManager:
         queue = self._queue
         for local in pub.local:
             if not local.alive:
+                continue
+            if local.polled:
+                local.buffer.append((msg, info))  # converted only if taken (run)
                 continue
             if local.raw:
                 if as_bytes is None:
@@ -455,6 +507,8 @@ class IntraProcessManager:
     def run(self, local: _LocalSubscription) -> None:
         """Run ``local``'s callback for its oldest buffered message (there is one)."""
         msg, info = local.buffer.popleft()
+        if local.raw != isinstance(msg, bytes):  # buffered while polled, as published
+            msg = self._convert(msg, local)
         local.taken += 1
         try:
             if local.with_info:

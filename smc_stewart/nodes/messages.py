@@ -373,6 +373,11 @@ def diagnostics_bytes(stamp_ns: int, reports) -> bytes:
     return cdr.encode_diagnostic_array(stamp_ns, '', reports)
 
 
+def enabled_bytes(enabled: bool) -> bytes:
+    """A serialised ``/platform/enabled`` (std_msgs/Bool)."""
+    return cdr.encode_bool(enabled)
+
+
 def status_bytes(report) -> bytes:
     """One serialised DiagnosticStatus (``/platform/setpoint_status``) of a report."""
     return cdr.encode_diagnostic_status(report)

@@ -6,6 +6,13 @@ offers as ``ros2 bag record`` does, and the offered QoS of every publisher is st
 the topic. Log time is the node clock at reception (simulated time under
 ``use_sim_time``), publish time the middleware's source timestamp.
 
+In a composed process with intra-process delivery (``composed --record DIR``), the
+messages of the process's own publishers are taken where they are published (a tap of the
+intra-process manager: no subscription queue, no callback per message), and the bag is
+written by a child process (:mod:`smc_stewart.bag.recording_process`); its subscriptions then
+carry only what publishers outside the process send. Log time and order:
+:mod:`smc_stewart.bag.recording`.
+
 When no topic list is given every topic is recorded, including topics that appear later
 (the graph is polled every ``bag.discovery_period_s``). SIGINT and SIGTERM both close the
 bag (``metadata.yaml`` written). A write error (disk full, directory removed) is logged as
@@ -32,15 +39,20 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from smc_stewart.bag.errors import BagError
 from smc_stewart.bag.qos import qos_dict_from_rclpy
-from smc_stewart.bag.schemas import has_leading_stamp, leading_stamp_ns, message_definition
-from smc_stewart.bag.writer import BagWriter, WriterOptions
+from smc_stewart.bag.recording import Recording
+from smc_stewart.bag.recording_process import RecordingProcess
+from smc_stewart.bag.schemas import message_definition
+from smc_stewart.bag.writer import WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
+from smc_stewart.nodes import intra_process
 from smc_stewart.nodes.common import GraphNode, bounded_teardown, parse_node_args
+from smc_stewart.nodes.intra_process import DELIVERED_IN_PROCESS
 from smc_stewart.nodes.tick_executor import TickExecutor
 
 __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
@@ -48,7 +60,6 @@ __all__ = ['RecorderNode', 'main', 'message_class', 'run_recorder']
 NODE_NAME = 'recorder'
 # Infrastructure topics left out of "all" (name them explicitly to record them).
 EXCLUDED_BY_DEFAULT = frozenset({'/parameter_events', '/rosout'})
-DETERMINISTIC_HOLD_NS = 50_000_000  # log time an instant stays open for late messages
 DRAIN_MAX_PER_TOPIC = 1000  # messages taken per topic per wake-up (bounds one callback)
 
 
@@ -79,12 +90,18 @@ class RecorderNode(GraphNode):
         E.g. ``output_dir``, ``topics`` from the command line.
     params_files : sequence of path, optional
         Extra ROS 2 parameter files on top of ``config/bag.yaml`` (defaults only).
+    recording_in_child_process : bool
+        Write the bag in a child process (:class:`~smc_stewart.bag.recording_process.
+        RecordingProcess`): for a recorder composed with the control loop, which then only
+        hands the messages over.
     """
 
     def __init__(
         self,
         parameter_overrides: list[Parameter] | None = None,
         params_files: Sequence[str] = (),
+        *,
+        recording_in_child_process: bool = False,
     ) -> None:
         super().__init__(NODE_NAME, parameter_overrides=parameter_overrides or [])
         defaults = load_params(('bag',), params_files, node_name=NODE_NAME)
@@ -100,15 +117,21 @@ class RecorderNode(GraphNode):
         if not output_dir:
             raise ConfigError("parameter 'output_dir' is empty: where should the bag go?")
         self._wanted = {t for t in topics if t}
-        self._writer = BagWriter(output_dir, options, custom_data={'recorder': 'smc_stewart'})
-        self._writer.open()
+        recording_class = RecordingProcess if recording_in_child_process else Recording
+        self._recording = recording_class(
+            output_dir,
+            options,
+            deterministic=self._deterministic,
+            custom_data={'recorder': 'smc_stewart'},
+        ).open()
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._recorded: dict[str, Any] = {}
         self._skipped: set[str] = set()
-        # Deterministic mode: messages held per log time until that instant is complete.
-        self._held: dict[int, list[tuple[str, int, bytes]]] = {}
-        self._newest_ns = 0
-        self._stamped: dict[str, bool] = {}
         self._failed = False
+        # Composed with intra-process delivery: this process's messages from the tap.
+        self._manager = intra_process.manager_for(self.context)
+        if self._manager is not None:
+            self._manager.add_tap(self, self._on_local_message, self._recorded.__contains__)
         self.received = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Steady clock: discovery and flushing must go on while simulated time is paused.
@@ -126,7 +149,7 @@ class RecorderNode(GraphNode):
 
     @property
     def bag_path(self):
-        return self._writer.path
+        return self._recording.path
 
     # -- graph discovery -------------------------------------------------------------------
     def _selected(self, topic: str) -> bool:
@@ -157,9 +180,8 @@ class RecorderNode(GraphNode):
             return
         offered = [qos_dict_from_rclpy(i.qos_profile) for i in infos]
         type_hash = str(infos[0].topic_type_hash)
-        self._stamped[topic] = has_leading_stamp(type_name)
         try:
-            self._writer.add_topic(topic, type_name, offered, type_hash=type_hash)
+            self._recording.add_topic(topic, type_name, offered, type_hash=type_hash)
         except BagError as exc:
             self._fail(exc)
             return
@@ -175,45 +197,65 @@ class RecorderNode(GraphNode):
 
         def on_message(data: bytes, info: dict, topic: str = topic) -> None:
             self._on_message(topic, data, info)
-            self._drain()
+            if DELIVERED_IN_PROCESS not in info:  # through the middleware: take its burst
+                self._drain()
 
-        self._recorded[topic] = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        if self._manager is not None:
+            # The tap has this process's messages: the subscription takes only what comes
+            # from outside, so it must not join the intra-process delivery as well.
+            subscription = Node.create_subscription(
+                self, msg_type, topic, on_message, qos, raw=True
+            )
+        else:
+            subscription = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._recorded[topic] = subscription
+        if self._manager is not None and transient:
+            for publisher, msg, info in self._manager.latched(topic):
+                self._on_local_message(publisher, msg, info)  # as a late joiner gets them
         self.get_logger().info(f'recording {topic} [{type_name}] from {len(infos)} publisher(s)')
 
     # -- messages ------------------------------------------------------------------------
+    def _receive_ns(self, topic: str, info: dict) -> int | None:
+        """The receive time the recording needs for ``topic`` (node clock: simulated under
+        ``use_sim_time``), read only when it is needed."""
+        if not self._recording.needs_receive_time(topic):
+            return None
+        if self._sim_time:
+            return self.get_clock().now().nanoseconds
+        return info.get('received_timestamp') or time.time_ns()
+
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        """A message through the middleware."""
         if self._failed:
             return
         self.received += 1
-        log_ns = self.get_clock().now().nanoseconds
-        sequence = info.get('publication_sequence_number') or 0
         try:
-            if self._deterministic:
-                self._hold(topic, data, log_ns, sequence)
-            else:
-                publish_ns = info.get('source_timestamp') or log_ns
-                self._writer.write(topic, data, log_ns, publish_ns, sequence)
+            self._recording.record(
+                topic,
+                data,
+                self._receive_ns(topic, info),
+                info.get('source_timestamp'),
+                info.get('publication_sequence_number') or 0,
+            )
         except BagError as exc:
             self._fail(exc)
 
-    def _hold(self, topic: str, data: bytes, receive_ns: int, sequence: int) -> None:
-        """Deterministic mode: time from the message's own stamp, reproducible order.
-
-        A message that starts with a header (or is a Clock) is logged at its stamp, any
-        other at its (simulated) receive time; publish time = log time. Messages of one
-        log time are written together, sorted by (topic, sequence, bytes), once the
-        newest log time seen is ``DETERMINISTIC_HOLD_NS`` past them (or on the flush timer).
-        """
-        log_ns = leading_stamp_ns(data) if self._stamped[topic] else receive_ns
-        self._held.setdefault(log_ns, []).append((topic, sequence, data))
-        self._newest_ns = max(self._newest_ns, log_ns)
-        self._write_held(self._newest_ns - DETERMINISTIC_HOLD_NS)
-
-    def _write_held(self, before_ns: int | None = None) -> None:
-        """Write the held instants older than ``before_ns`` (all when None), in time order."""
-        for log_ns in sorted(t for t in self._held if before_ns is None or t < before_ns):
-            for topic, sequence, data in sorted(self._held.pop(log_ns)):
-                self._writer.write(topic, data, log_ns, log_ns, sequence)
+    def _on_local_message(self, publisher, msg, info: dict) -> None:
+        """A message published in this process (the intra-process tap)."""
+        topic = publisher.topic
+        if self._failed or topic not in self._recorded:
+            return
+        self.received += 1
+        try:
+            self._recording.record(
+                topic,
+                msg if isinstance(msg, bytes) else serialize_message(msg),
+                self._receive_ns(topic, info),
+                info['source_timestamp'],
+                info['publication_sequence_number'],
+            )
+        except BagError as exc:
+            self._fail(exc)
 
     def _drain(self) -> None:
         """Take every message already queued on every recorded topic.
@@ -239,22 +281,22 @@ class RecorderNode(GraphNode):
         if self._failed:
             return
         try:
-            if self._held:
-                self._write_held()
-            self._writer.maybe_flush()
+            self._recording.flush_due()
         except BagError as exc:
             self._fail(exc)
 
     def _fail(self, exc: BagError) -> None:
         """Stop recording after a write error; the node (and its executor) keep running."""
         self._failed = True
-        self._writer.abort()
+        if self._manager is not None:
+            self._manager.remove_tap(self)
+        self._recording.abort()
         for subscription in self._recorded.values():
             self.destroy_subscription(subscription)
         self._recorded.clear()
         self.get_logger().error(
             f'recording stopped: {exc}. What was written so far can be recovered with '
-            f'`smc-stewart bag recover {self._writer.path}`'
+            f'`smc-stewart bag recover {self._recording.path}`'
         )
 
     @property
@@ -270,16 +312,16 @@ class RecorderNode(GraphNode):
             self._drain()
         except RuntimeError as exc:  # rclpy's RCLError once the context is shut down
             self.get_logger().debug(f'no final drain: {exc}')
+        if self._manager is not None:
+            self._manager.remove_tap(self)
         try:
-            if self._held:
-                self._write_held()
-            self._writer.close()
+            self._recording.close()
         except BagError as exc:
             self._fail(exc)
             return
         self.get_logger().info(
-            f'bag closed: {self._writer.path} ({self._writer.message_count} messages, '
-            f'{len(self._writer.files)} file(s))'
+            f'bag closed: {self._recording.path} ({self._recording.message_count} messages, '
+            f'{len(self._recording.files)} file(s))'
         )
 
 

@@ -1,6 +1,7 @@
 """Test helper process: GraphNodes composed in one process, with or without intra-process delivery.
 
 Usage: intra_process_probe.py --intra-process on|off [--count N] [--wait-outside S]
+                               [--record DIR]
 
 Nodes in this process (one TickExecutor):
 - ``talker`` publishes ``/ipc/numbers`` (sensor_msgs/JointState, position [k], RELIABLE depth
@@ -10,6 +11,9 @@ Nodes in this process (one TickExecutor):
   on ``/ipc/numbers``; ``listener_shallow`` (depth 3, polled: read only at the end) on it too;
 - ``late`` subscribes ``/ipc/latched`` TRANSIENT_LOCAL after it was published;
 - ``burst``: after the N single messages, 20 more in one callback, without spinning.
+
+``--record DIR``: also a ``recorder`` node (nodes/recorder.py, the bag written by a child
+process, as the composed container runs it) recording both topics into DIR.
 
 ``--wait-outside S``: first wait up to S s until a subscriber outside the process is matched
 on ``/ipc/numbers`` (a second process started by the test), so it can get every message.
@@ -31,6 +35,7 @@ def main() -> int:
     parser.add_argument('--intra-process', choices=('on', 'off'), required=True)
     parser.add_argument('--count', type=int, default=50)
     parser.add_argument('--wait-outside', type=float, default=0.0)
+    parser.add_argument('--record', default=None)
     args = parser.parse_args()
     on = args.intra_process == 'on'
 
@@ -85,6 +90,20 @@ def main() -> int:
     )
     set_polled(shallow)
     nodes = [talker, raw_node, obj_node, shallow_node]
+    recorder = None
+    if args.record:
+        from rclpy.parameter import Parameter
+
+        from smc_stewart.nodes.recorder import RecorderNode
+
+        recorder = RecorderNode(
+            [
+                Parameter('output_dir', value=args.record),
+                Parameter('topics', value=['/ipc/numbers', '/ipc/latched']),
+            ],
+            recording_in_child_process=True,
+        )
+        nodes.append(recorder)
     for node in nodes:
         executor.add_node(node)
 
@@ -95,10 +114,11 @@ def main() -> int:
         return until()
 
     # Off: DDS must match the local endpoints first (discovery), as separate processes do.
-    spin_for(10.0, lambda: on or numbers.get_subscription_count() >= 3)
+    listeners = 3 if recorder is None else 4
+    spin_for(10.0, lambda: on or numbers.get_subscription_count() >= listeners)
     if args.wait_outside:
         # On: only outside subscribers count in DDS (the local ones are matched directly).
-        local = 0 if on else 3
+        local = 0 if on else listeners
         spin_for(args.wait_outside, lambda: numbers.publisher.get_subscription_count() > local
                  if on else numbers.get_subscription_count() > local)  # fmt: skip
     late_node = GraphNode('late')
@@ -122,6 +142,9 @@ def main() -> int:
     spin_for(2.0, lambda: bool(got['raw']) and got['raw'][-1] >= args.count + 20)
     spin_for(1.0, lambda: len(got['late']) >= 1)
     take_pending(shallow)
+    if recorder is not None:
+        spin_for(3.0, lambda: recorder.received >= args.count + 21)
+        recorder.close()
     manager = intra_process.manager_for(rclpy.get_default_context())
     result = {
         'intra_process': on,
@@ -135,6 +158,7 @@ def main() -> int:
         if on
         else numbers.get_subscription_count(),
         'dispatched': manager.dispatched if manager else None,
+        'recorded': None if recorder is None else recorder.received,
     }
     print(json.dumps(result), flush=True)
     for node in nodes:
