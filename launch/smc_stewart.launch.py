@@ -4,8 +4,9 @@
 The whole graph as ``smc-stewart launch`` starts it: bridge, trajectory and six limb
 controllers, by default in one process with intra-process delivery (the ``composed``
 executable: rclpy nodes cannot be loaded into a C++ component container, so the package has
-its own container), ``composed:=false`` one process per node (at the rate separate processes
-hold, ``config/presets/separate_processes.yaml``). ``use_sim_time:=true`` is the lockstep mode
+its own container), ``composed:=false`` one process per node (in real time with
+``params_file:=.../config/presets/separate_processes.yaml``, the rate and gains such processes
+hold on two cores). ``use_sim_time:=true`` is the lockstep mode
 (the bridge owns /clock). On shutdown, launch signals every process at once; the bridge holds
 all limbs in its shutdown path before it exits.
 """

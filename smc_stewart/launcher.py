@@ -3,8 +3,8 @@
 The graph: ``bridge``, ``trajectory`` and six ``limb_controller`` nodes, all on one executor
 in one process with intra-process delivery (``composed``, the default: the real-time
 deployment, :mod:`smc_stewart.nodes.composed`), or each in its own process
-(``composed=False``: ``--separate``, at the rate separate processes hold,
-``config/presets/separate_processes.yaml``). Stopping signals
+(``composed=False``: ``--separate``; in real time with the rate and gains such processes
+hold on two cores, ``--params config/presets/separate_processes.yaml``). Stopping signals
 the bridge first, so the drives are in the safe hold before any controller goes away, then
 the others; every process is stopped by PID (SIGINT, SIGTERM, SIGKILL after grace periods).
 On Linux the children also get SIGTERM if the launching process ends without stopping them
@@ -66,6 +66,20 @@ class ProcessSpec:
         if self.ros_args:
             cmd += ['--ros-args', *self.ros_args]
         return cmd
+
+
+def recorder_spec(
+    params_files: Sequence[str | os.PathLike],
+    bag_dir: str | os.PathLike,
+    topics: Sequence[str] = (),
+) -> ProcessSpec:
+    """``smc-stewart record`` into ``bag_dir`` as a process of the graph (``topics`` empty:
+    every topic, also those that appear later)."""
+    args = [a for f in params_files for a in ('--params-file', str(Path(f).resolve()))]
+    args += ['-p', f'output_dir:={bag_dir}']
+    if topics:
+        args += ['-p', 'topics:=[' + ', '.join(f"'{t}'" for t in topics) + ']']
+    return ProcessSpec('recorder', 'smc_stewart.nodes.recorder', args)
 
 
 def graph_specs(

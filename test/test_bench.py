@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,15 +96,16 @@ CONTRACT_KEYS = ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',
 SEPARATE_PROCESSES = {'bridge', 'trajectory'} | {f'limb_controller_{i}' for i in range(1, 7)}
 
 
-def _check_rate_result(result: dict, processes: set[str]) -> None:
+def _check_rate_result(result: dict, processes: set[str], rate_hz: float = 1000.0) -> None:
     for key in CONTRACT_KEYS:
         assert key in result, key
-    assert result['rate_hz'] == 1000.0
+    assert result['rate_hz'] == rate_hz
     assert result['ticks'] > 0
     assert 0.0 <= result['on_time_ratio'] <= 1.0
     assert 0.0 <= result['held_ratio'] <= 1.0
     assert isinstance(result['rate_holds'], bool)
     assert set(result['cpu_share']) == processes
+    assert 0.0 <= result['host_steal_s'] < result['cores'] * result['duration_s']
 
 
 @pytest.mark.ros
@@ -130,13 +132,15 @@ def test_bench_rate_reports_the_contract_keys_and_what_the_recorder_kept(ros_pro
 @pytest.mark.ros
 @pytest.mark.slow
 def test_bench_rate_runs_separate_processes_too(ros_processes, tmp_path):
+    """One process per node with its preset, at the preset's rate (no --rate given)."""
+    preset = Path(__file__).parents[1] / 'config' / 'presets' / 'separate_processes.yaml'
     proc = ros_processes.python(
-        '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '1000', '--duration', '2',
+        '-m', 'smc_stewart.cli', 'bench', 'rate', '--params', str(preset), '--duration', '2',
         '--separate', '--work-dir', str(tmp_path), name='bench_rate',
     )  # fmt: skip
     assert proc.wait(300) == 0, proc.describe()
     result = json.loads(proc.stdout())
-    _check_rate_result(result, SEPARATE_PROCESSES)
+    _check_rate_result(result, SEPARATE_PROCESSES, rate_hz=500.0)
     assert result['composed'] is False and result['intra_process'] is False
 
 
@@ -170,6 +174,7 @@ def test_bench_soak_samples_every_process_and_the_recorder(ros_processes, tmp_pa
     window = result['minutes_on_time'][0]
     assert 10_000 < window['periods'] < 20_000  # ~15 s at 1 kHz
     assert 0.0 <= window['on_time_ratio'] <= 1.0
+    assert 0.0 <= window['host_steal_s'] < 2 * 15.0  # at most every core's whole window
     assert result['on_time_every_minute'] == window['on_time_ratio']
     for name, figures in result['processes'].items():
         assert figures['samples'] >= 10, name

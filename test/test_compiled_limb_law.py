@@ -6,18 +6,22 @@ reference plant (:class:`~smc_stewart.core.dual_stage_limb.DualStageLimbPlant`, 
 the same inputs every tick (copies), and every command must equal the reference's to a
 relative 1e-12: ``|a - b| <= 1e-12 max(|a|, |b|, tiny)`` (:class:`Agreement`, which also
 keeps the largest difference; a failing test prints it). Diagnostics must be equal (counts
-and ticks exactly, estimates to the same 1e-12).
+and ticks exactly, estimates to the same 1e-12 of ``max(|a|, |b|, floor)``, the floor a
+physical scale per estimate, :data:`DIAGNOSTIC_FLOORS`: an estimate is a difference of
+forces of tens of newtons and carries their round-off, ~1e-14 N).
 
-Measured when written (numpy 2.4.6 with OpenBLAS 0.3.31, numba 0.68.1, AMD EPYC): every
+Measured when written (numpy 2.4.6 with OpenBLAS 0.3.31, numba 0.68.1, an AMD EPYC): every
 replay below is bit-identical (largest relative difference 0), because the kernel rounds the
-observers' ``np.dot`` as BLAS does (``dot_rounding``). With plain products instead the
-largest relative difference was 1.2e-10 (smc_dob_dual, a 5e-5 A current: the observer gains
-amplify one ulp of the observer state), so these tests fail on it. They also fail (checked)
-when a kernel constant changes by 1e-9 to 1e-7 relative (the quintic's 30, the tip-aided
-interval's 0.5, K_d, the derivative filter's 1 - beta), with EXPLICIT_LIMIT doubled, with one
-in-flight input left out of the model feed-forward's prediction, or with one Newton
-iteration fewer. Each test records the agreement it measured (``record_property``: a
-``--junitxml`` report shows it).
+observers' ``np.dot`` as BLAS does (``dot_rounding``). On another machine, an AMD EPYC with
+AVX-512 (OpenBLAS picks its kernel for the CPU), the commands still agreed to 1e-12 and the
+disturbance estimates differed by at most 1.6e-14 N, hence the floors. With plain products
+instead the largest relative difference was 1.2e-10 (smc_dob_dual, a 5e-5 A current: the
+observer gains amplify one ulp of the observer state), so these tests fail on it. They also
+fail (checked) when a kernel constant changes by 1e-9 to 1e-7 relative (the quintic's 30,
+the tip-aided interval's 0.5, K_d, the derivative filter's 1 - beta), with EXPLICIT_LIMIT
+doubled, with one in-flight input left out of the model feed-forward's prediction, or with
+one Newton iteration fewer. Each test records the agreement it measured
+(``record_property``: a ``--junitxml`` report shows it).
 """
 
 from __future__ import annotations
@@ -40,6 +44,14 @@ TS = 1e-3
 N = 6
 RTOL = 1e-12
 TINY = np.finfo(float).tiny
+# Scale below which a diagnostic estimate is round-off of the forces it is the difference of
+# (N), or of the stroke it is a share of (piezo usage, 0..1).
+DIAGNOSTIC_FLOORS = {
+    'force_estimate_n': 0.1,
+    'piezo_usage': 1e-3,
+    'macro_disturbance_n': 0.1,
+    'micro_disturbance_n': 0.1,
+}
 AMPLITUDES_M = np.array([2e-6, 9e-6, 50e-6, 0.3e-3, 1.0e-3, 1.5e-3])  # one per limb
 PERTURBED_PLANT = {
     'plant.perturbation.mass_scale': [1.3, 0.7, 1.3, 0.7, 1.3, 0.7],
@@ -57,12 +69,12 @@ class Agreement:
         self.unequal = 0
         self.values = 0
 
-    def add(self, a, b) -> None:
+    def add(self, a, b, floor: float = TINY) -> None:
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
         assert a.shape == b.shape
         diff = np.abs(a - b)
-        scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), TINY)
+        scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), floor)
         self.relative = max(self.relative, float(np.max(diff / scale, initial=0.0)))
         self.absolute = max(self.absolute, float(np.max(diff, initial=0.0)))
         self.unequal += int(np.count_nonzero(a != b))
@@ -105,9 +117,9 @@ def _diagnostics_agree(reference, compiled) -> Agreement:
         assert got[key] == want[key], key
         assert type(got[key]) is type(want[key]), key
     agreement = Agreement()
-    for key in ('force_estimate_n', 'piezo_usage', 'macro_disturbance_n', 'micro_disturbance_n'):
+    for key, floor in DIAGNOSTIC_FLOORS.items():
         assert all(type(x) is float for x in got[key]), key
-        agreement.add(want[key], got[key])
+        agreement.add(want[key], got[key], floor)
     return agreement
 
 

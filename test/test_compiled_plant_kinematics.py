@@ -1,8 +1,16 @@
 """Compiled plant, forward kinematics and planner sample against the readable reference.
 
-Equality is relative: ``|a - b| <= 1e-12 max(|a|, |b|, tiny)``, with ``tiny`` the scale below
-which a quantity is round-off of a larger one it is computed from (named at each use).
-Counters, iteration counts and error messages must be identical.
+Equality is relative: ``|a - b| <= 1e-12 max(|a|, |b|, tiny, 1e-2 range)``, with ``tiny`` the
+scale below which a quantity is round-off of a larger one it is computed from (named at each
+use) and ``range`` the quantity's largest magnitude over the run (a value below 1 % of it is a
+sum or difference of values of that size and carries their round-off). Counters, iteration
+counts and error messages must be identical.
+
+Why not bit for bit: numpy's reference takes its exponentials and small dot products from
+the CPU's SIMD and BLAS kernels (OpenBLAS picks its kernel for the CPU it runs on, numpy
+uses other exp/log code with AVX-512), so its last bits depend on the machine; on the machine
+they were written on both agreed bit for bit, on an AMD EPYC with AVX-512 the plant's nut velocity
+differed by 5e-20 m/s (a few ulps of the run's 2e-5 m/s) where it crossed zero.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from smc_stewart.core.trajectory import (
 )
 
 REL = 1e-12
+RANGE_SHARE = 1e-2  # below this share of a quantity's range over the run: round-off of it
 PERIOD_S = 1e-3
 TICKS = 6000
 GEOMETRY = PlatformGeometry.default()
@@ -42,10 +51,12 @@ HOME = GEOMETRY.home_position_m
 
 
 def assert_close(name: str, a, b, tiny: float) -> None:
-    """``|a - b| <= REL max(|a|, |b|, tiny)`` element by element, naming the worst one."""
+    """``|a - b| <= REL max(|a|, |b|, tiny, RANGE_SHARE max|b|)`` element by element (the
+    maximum over all of ``b``: the run), naming the worst one."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     assert a.shape == b.shape, f'{name}: shapes {a.shape} and {b.shape}'
-    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), tiny)
+    floor = max(tiny, RANGE_SHARE * float(np.max(np.abs(b), initial=0.0)))
+    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), floor)
     excess = np.abs(a - b) / scale
     worst = np.unravel_index(np.argmax(excess), excess.shape) if excess.size else ()
     assert np.all(excess <= REL), (

@@ -177,6 +177,32 @@ def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, flags):
     assert 'all limbs held' in log
 
 
+def test_launch_records_while_it_runs(ros_processes, tmp_path):
+    """``launch --record DIR``: the bag is complete when the graph stops, with only the topics
+    asked for (the recorder in the container; with ``--separate`` it is the process that
+    ``bench rate --record`` starts, tested in test_bench.py)."""
+    bag = tmp_path / 'bag'
+    launch = _launch(
+        ros_processes, tmp_path, '--record', str(bag),
+        '--record-topic', '/limbs/state', '--record-topic', '/limb_3/command',
+    )  # fmt: skip
+    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], launch.describe()
+    assert wait_for(lambda: len(_bag_topics_so_far(tmp_path)) > 0, 30.0), launch.describe()
+    launch.send(signal.SIGTERM)
+    assert launch.wait(60) == 0, launch.describe()
+    contents = _bag_contents(bag)
+    assert set(contents) == {'/limbs/state', '/limb_3/command'}, set(contents)
+    assert len(contents['/limbs/state']) > 100
+    assert len(contents['/limb_3/command']) > 100
+
+
+def _bag_topics_so_far(tmp_path) -> set[str]:
+    """Topics the graph's log says the recorder subscribed to (it logs each one)."""
+    logs = tmp_path / 'logs'
+    text = ''.join(p.read_text() for p in logs.glob('*.log')) if logs.is_dir() else ''
+    return set(re.findall(r'recording (/\S+)', text))
+
+
 def test_demo_refuses_a_bad_parameter_file(ros_processes, tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    demo:\n      move_duration_s: -1.0\n')
@@ -210,25 +236,33 @@ def _bag_contents(bag: Path) -> dict[str, list]:
 
 
 def test_lockstep_demo_is_reproducible(ros_processes, tmp_path):
+    """Two lockstep runs in one process (the default: intra-process delivery, the recorder in
+    the container) record the same data on every topic, and a run with one process per node
+    records that same data again: the graph's result depends on neither the run nor the
+    deployment."""
     scenario = _short_scenario(tmp_path)
-    results = []
-    for run in ('a', 'b'):
+    results = {}
+    for run, flags in (('a', []), ('b', []), ('separate', ['--separate'])):
         proc = ros_processes.python(
             '-m', 'smc_stewart.cli', 'demo', '--out', str(tmp_path / run), '--params',
-            str(scenario), '--json', name=f'demo_{run}',
+            str(scenario), '--json', *flags, name=f'demo_{run}',
         )  # fmt: skip
         assert proc.wait(600) == 0, proc.describe()
-        results.append(json.loads(proc.stdout()))
-    a, b = (_bag_contents(tmp_path / run / 'bag') for run in ('a', 'b'))
-    assert set(a) == set(b)
-    for topic in ('/limbs/state', '/limbs/reference', '/platform/pose', '/sim/platform/pose',
-                  '/platform/pose_reference', '/limb_1/command', '/limb_6/command'):  # fmt: skip
-        assert len(a[topic]) >= 250, topic
-        assert a[topic] == b[topic], f'{topic} differs between two lockstep runs'
-    assert results[0]['platform_rms_error_m'] == results[1]['platform_rms_error_m']
-    assert results[0]['limb_rms_error_m'] == results[1]['limb_rms_error_m']
+        results[run] = json.loads(proc.stdout())
+    assert results['separate']['composed'] is False and results['a']['composed'] is True
+    bags = {run: _bag_contents(tmp_path / run / 'bag') for run in results}
+    a = bags['a']
+    for run in ('b', 'separate'):
+        assert set(bags[run]) == set(a), run
+        for topic in ('/limbs/state', '/limbs/reference', '/platform/pose',
+                      '/sim/platform/pose', '/platform/pose_reference', '/limb_1/command',
+                      '/limb_6/command'):  # fmt: skip
+            assert len(a[topic]) >= 250, topic
+            assert bags[run][topic] == a[topic], f'{topic} differs between runs a and {run}'
+        for key in ('platform_rms_error_m', 'limb_rms_error_m'):
+            assert results[run][key] == results['a'][key], (run, key)
     # And the run is a real closed loop: a 50 um move tracked to well under a micrometre.
-    assert results[0]['platform_max_error_m'] < 1e-6
+    assert results['a']['platform_max_error_m'] < 1e-6
     assert (tmp_path / 'a' / 'metrics.json').is_file()
     assert (tmp_path / 'a' / 'tracking.png').stat().st_size > 10_000
 

@@ -59,7 +59,35 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_PER_S
 
 
+def steal_s() -> float:
+    """CPU time the hypervisor took from this virtual machine since boot (s, summed over its
+    cores: the ``steal`` column of ``/proc/stat``); nan where the kernel does not say.
+
+    During a stall of a few milliseconds no core runs, so every deployment misses the same
+    periods: the benchmarks report the steal of their window beside the on-time ratio.
+    """
+    try:
+        fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+        return (
+            int(fields[8]) / CLOCK_TICKS_PER_S
+        )  # cpu user nice system idle iowait irq softirq steal
+    except (OSError, IndexError, ValueError):
+        return float('nan')
+
+
 HOLDS_ON_TIME_RATIO = 0.999  # a rate holds when on_time_ratio reaches this with nothing held
+
+
+# A window in which the hypervisor took more than this share of the machine's CPU time
+# (host_steal_s over cores x duration) was decided by the host (run_rate_sweep retries it).
+STALLED_STEAL_SHARE = 0.01
+STALLED_RETRIES = 2
+
+
+def host_stalled(result: dict) -> bool:
+    """The hypervisor took more than STALLED_STEAL_SHARE of the CPU in this run's window."""
+    capacity_s = (result.get('cores') or 1) * result['duration_s']
+    return result.get('host_steal_s', 0.0) > STALLED_STEAL_SHARE * capacity_s
 
 
 def holds(result: dict) -> bool:
@@ -184,7 +212,7 @@ def run_rate_benchmark(
     processes, e.g. with some replaced (``scripts/bench_rate_c_probes.py``).
     ``intra_process`` (composed): on, off, or None (the default, on).
     """
-    from smc_stewart.launcher import GraphProcesses, graph_specs
+    from smc_stewart.launcher import GraphProcesses, graph_specs, recorder_spec
 
     work_dir.mkdir(parents=True, exist_ok=True)
     override = work_dir / 'bench_rate.yaml'
@@ -216,11 +244,12 @@ def run_rate_benchmark(
         start, re_enables = monitor.leave_startup_hold()
         pids = {**graph.pids(), **recorder.pids()}
         cpu0 = {name: _cpu_s(pid) for name, pid in pids.items()}
-        t0 = time.monotonic()
+        steal0, t0 = steal_s(), time.monotonic()
         monitor.spin_for(duration_s)
         end = monitor.fresh()
         wall = time.monotonic() - t0
         cpu1 = {name: _cpu_s(pid) for name, pid in pids.items()}
+        steal1 = steal_s()
         if recorder.exited():
             raise RuntimeError(
                 f'the recorder exited during the run: {recorder.exited()} (logs in '
@@ -256,21 +285,13 @@ def run_rate_benchmark(
         'cpu_share': {name: (cpu1[name] - cpu0[name]) / wall for name in cpu1},
         'cpu_per_tick_us': float(end.get('cpu_per_tick_us', 'nan')),
         'cores': os.cpu_count(),
+        # CPU time the hypervisor took in the window (s, all cores; see steal_s).
+        'host_steal_s': steal1 - steal0,
     }
     result['rate_holds'] = holds(result)
     if record:
         result['recorder'] = _recording(bag_dir)
     return result
-
-
-def recorder_spec(params_files: Sequence[str], bag_dir: Path):
-    """``smc-stewart record`` of every topic into ``bag_dir``, as a graph process."""
-    from smc_stewart.launcher import ProcessSpec
-
-    args = [a for f in params_files for a in ('--params-file', str(Path(f).resolve()))]
-    return ProcessSpec(
-        'recorder', 'smc_stewart.nodes.recorder', [*args, '-p', f'output_dir:={bag_dir}']
-    )
 
 
 def _recording(bag_dir: Path) -> dict:
@@ -310,6 +331,11 @@ def run_rate_sweep(
     ladder up to 4 kHz, stopping after the second rate that fails) with gains synthesized for
     it, then bisection between the highest that held and the next one tried.
 
+    A rate that fails in a window in which the hypervisor took more than
+    :data:`STALLED_STEAL_SHARE` of the machine's CPU (``host_steal_s``) is run again, up to
+    :data:`STALLED_RETRIES` times: the host, not the graph, decided that window. Its rows stay
+    in ``rows``, marked ``"host_stalled": true``.
+
     Returns ``{"composed", "rows": [result of each run], "highest_rate_hz"}`` (0 when none
     held).
     """
@@ -320,12 +346,16 @@ def run_rate_sweep(
     def run(rate: float) -> bool:
         gains = work_dir / f'gains_{rate:g}hz.yaml'
         write_synthesized(gains, rate, params_files)
-        result = run_rate_benchmark(
-            rate, duration_s, composed, [*params_files, str(gains)], work_dir / f'{rate:g}hz'
-        )
-        rows.append(result)
-        if progress is not None:
-            progress(result)
+        for _ in range(1 + STALLED_RETRIES):
+            result = run_rate_benchmark(
+                rate, duration_s, composed, [*params_files, str(gains)], work_dir / f'{rate:g}hz'
+            )
+            result['host_stalled'] = host_stalled(result)
+            rows.append(result)
+            if progress is not None:
+                progress(result)
+            if result['rate_holds'] or not result['host_stalled']:
+                break
         return result['rate_holds']
 
     best, failing = 0.0, []

@@ -63,8 +63,8 @@ def run_soak_benchmark(
     progress: Callable[[float, float], None] | None = None,
 ) -> dict:
     """Run the real-time graph for ``minutes`` (after ``warmup_s``); the figures as a dict."""
-    from smc_stewart.benchmarks.rate import GraphMonitor, recorder_spec, window_counts
-    from smc_stewart.launcher import GraphProcesses, graph_specs
+    from smc_stewart.benchmarks.rate import GraphMonitor, steal_s, window_counts
+    from smc_stewart.launcher import GraphProcesses, graph_specs, recorder_spec
 
     work_dir.mkdir(parents=True, exist_ok=True)
     override = work_dir / 'bench_soak.yaml'
@@ -78,6 +78,7 @@ def run_soak_benchmark(
     samples: dict[str, list[tuple[float, int]]] = {spec.name: [] for spec in specs}
     total_s = warmup_s + 60.0 * minutes
     minute_reports: list[dict[str, str]] = []
+    minute_steal_s: list[float] = []
     monitor = GraphMonitor('smc_stewart_bench_soak')
     try:
         graph.start()
@@ -100,9 +101,11 @@ def run_soak_benchmark(
                     progress(now - t0, total_s)
             if now >= next_minute:
                 minute_reports.append(monitor.fresh())
+                minute_steal_s.append(steal_s())
                 next_minute += 60.0
             monitor.spin_for(min(0.5, max(0.0, min(next_sample, next_minute) - time.monotonic())))
         minute_reports.append(monitor.fresh())
+        minute_steal_s.append(steal_s())
     finally:
         monitor.close()
         codes = graph.stop()
@@ -125,8 +128,9 @@ def run_soak_benchmark(
             'on_time_ratio': w['on_time_ratio'],
             'held_ratio': w['held'] / w['ticks'] if w['ticks'] else 0.0,
             'periods': w['periods'],
+            'host_steal_s': b - a,  # CPU time the hypervisor took that minute (rate.steal_s)
         }
-        for w in windows
+        for w, a, b in zip(windows, minute_steal_s[:-1], minute_steal_s[1:], strict=True)
     ]
     result = {
         'minutes': minutes,

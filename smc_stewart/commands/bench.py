@@ -22,7 +22,10 @@ def register(subparsers) -> None:
         'command_latency_p50_us, command_latency_p99_us, held_ratio (ticks that ran with '
         'the limbs held), cpu_share per process.',
     )
-    rate.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
+    rate.add_argument(
+        '--rate', type=float, default=None, metavar='HZ',
+        help="loop rate (default: rate_hz of the --params files, else config/system.yaml's)",
+    )  # fmt: skip
     rate.add_argument('--duration', type=float, default=10.0, metavar='S')
     _deployment_arguments(rate)
     rate.add_argument(
@@ -74,7 +77,10 @@ def register(subparsers) -> None:
         'bag written. Also written to WORK_DIR/soak.json.',
     )
     soak.add_argument('--minutes', type=float, default=10.0, metavar='M')
-    soak.add_argument('--rate', type=float, default=1000.0, metavar='HZ')
+    soak.add_argument(
+        '--rate', type=float, default=None, metavar='HZ',
+        help="loop rate (default: rate_hz of the --params files, else config/system.yaml's)",
+    )  # fmt: skip
     _deployment_arguments(soak)
     soak.add_argument('--no-record', action='store_true', help='without the recorder')
     soak.add_argument('--warmup', type=float, default=60.0, metavar='S',
@@ -93,10 +99,27 @@ def _deployment_arguments(parser) -> None:
     )
 
 
+def _resolve_rate(args: argparse.Namespace, verb: str) -> bool:
+    """``args.rate`` from the parameter files when not given (a preset brings its rate with
+    its gains); False, with the reason printed, if a file cannot be read."""
+    if args.rate is not None:
+        return True
+    from smc_stewart.core.params import ConfigError, load_params
+
+    try:
+        args.rate = float(load_params(('system',), args.params)['rate_hz'])
+    except (ConfigError, KeyError, TypeError, ValueError) as exc:
+        print(f'{verb}: {exc}', file=sys.stderr)
+        return False
+    return True
+
+
 def run_rate(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.rate import run_rate_benchmark, run_rate_sweep
 
     composed = not args.separate
+    if not _resolve_rate(args, 'bench rate'):
+        return 2
     if args.intra_process is not None and not composed:
         print('bench rate: --intra-process applies to the composed graph', file=sys.stderr)
         return 2
@@ -111,9 +134,11 @@ def run_rate(args: argparse.Namespace) -> int:
                   file=sys.stderr)  # fmt: skip
 
             def progress(row: dict) -> None:
+                verdict = 'holds' if row['rate_holds'] else 'fails'
+                if row['host_stalled']:
+                    verdict += f' (host steal {row["host_steal_s"]:.2f} s in the window)'
                 print(f'  {row["rate_hz"]:g} Hz: on time {row["on_time_ratio"]:.4f}, held '
-                      f'{row["held_ratio"]:.3f} -> {"holds" if row["rate_holds"] else "fails"}',
-                      file=sys.stderr)  # fmt: skip
+                      f'{row["held_ratio"]:.3f} -> {verdict}', file=sys.stderr)  # fmt: skip
 
             result = run_rate_sweep(composed, args.params, work, args.duration, progress=progress)
         elif args.intra_process == 'both':
@@ -180,6 +205,8 @@ def run_tracking(args: argparse.Namespace) -> int:
 def run_soak(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.soak import run_soak_benchmark
 
+    if not _resolve_rate(args, 'bench soak'):
+        return 2
     for name in ('minutes', 'rate', 'warmup', 'sample_period'):
         value = getattr(args, name)
         if not value > 0:

@@ -23,6 +23,15 @@ def register(subparsers) -> None:
     add_graph_arguments(launch)
     launch.add_argument('--log-dir', type=Path, help='write each process log to DIR/<name>.log')
     launch.add_argument(
+        '--record', type=Path, metavar='DIR',
+        help='also record into the rosbag2 MCAP bag directory DIR (composed: a recorder in the '
+        'same process; --separate: `smc-stewart record` in its own process)',
+    )  # fmt: skip
+    launch.add_argument(
+        '--record-topic', action='append', default=[], metavar='TOPIC',
+        help='with --record: record only this topic (repeatable; default: every topic)',
+    )  # fmt: skip
+    launch.add_argument(
         '--duration', type=float, metavar='S', help='stop by itself after S seconds (wall)'
     )
     launch.set_defaults(func=run_launch)
@@ -97,14 +106,18 @@ def _check_params(paths) -> None:
 
 def run_launch(args: argparse.Namespace) -> int:
     from smc_stewart.core.params import ConfigError
-    from smc_stewart.launcher import GraphProcesses, graph_specs
+    from smc_stewart.launcher import GraphProcesses, graph_specs, recorder_spec
 
     try:
         _check_params(args.params)
     except ConfigError as exc:
         print(f'launch: {exc}', file=sys.stderr)
         return 2
+    if args.record_topic and args.record is None:
+        print('launch: --record-topic needs --record DIR', file=sys.stderr)
+        return 2
     composed, intra = deployment(args)
+    record = None if args.record is None else (args.record.resolve(), args.record_topic)
     specs = graph_specs(
         args.params,
         lockstep=args.lockstep,
@@ -112,7 +125,10 @@ def run_launch(args: argparse.Namespace) -> int:
         mode=args.mode,
         composed=composed,
         intra_process=intra,
+        record=record if composed else None,
     )
+    if record is not None and not composed:
+        specs.insert(0, recorder_spec(args.params, *record))  # recording before the first tick
     graph = GraphProcesses(specs, log_dir=args.log_dir)
     stop = {'why': ''}
 

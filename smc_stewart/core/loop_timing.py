@@ -16,6 +16,9 @@ __all__ = ['OVERLOAD_ON_TIME_RATIO', 'OverloadMonitor', 'PeriodMonitor', 'Sample
 # A real-time loop whose ticks had every command on time less often than this over a whole
 # window (one second) cannot hold its rate: the watchdog will trip.
 OVERLOAD_ON_TIME_RATIO = 0.99
+# Below this share of each period spent on CPU, periods missed outright mean the loop was not
+# scheduled, not that it is short of CPU (OverloadMonitor).
+STALLED_CPU_SHARE = 0.75
 JITTER_LIMIT_S = 0.01  # period jitter percentiles are exact (1 us) up to this
 
 
@@ -143,17 +146,29 @@ class OverloadMonitor:
     says so again only after a window that held. The process CPU comes from
     ``time.process_time()`` (every thread of the process).
 
+    The sentence tells two causes apart. Most of the late periods missed outright while the
+    process used less than :data:`STALLED_CPU_SHARE` of a period per tick: the loop did not
+    run when it was due (another process at a higher priority, or the hypervisor, had the
+    CPU), and a lower rate would not help. Otherwise the loop is short of CPU: lower the rate
+    or, for one process per node, compose the graph.
+
     Parameters
     ----------
     rate_hz : float
     window_ticks : int, optional
         Ticks per verdict (default: one second of them).
+    composed : bool, optional
+        The graph runs in one process (the hint to compose it is then left out).
     """
 
-    def __init__(self, rate_hz: float, window_ticks: int | None = None) -> None:
+    def __init__(
+        self, rate_hz: float, window_ticks: int | None = None, composed: bool = False
+    ) -> None:
         self.rate_hz = float(rate_hz)
         self.window_ticks = int(window_ticks or max(1, round(rate_hz)))
+        self.composed = composed
         self._on_time = 0
+        self._missed = 0
         self._ticks = 0
         self._cpu_start_s = 0.0
         self._wall_start_s = 0.0
@@ -167,17 +182,19 @@ class OverloadMonitor:
         if not self._wall_start_s:  # the first window starts at the first tick fed
             self._cpu_start_s, self._wall_start_s = time.process_time(), time.monotonic()
         self._ticks += 1 + missed_periods
+        self._missed += missed_periods
         self._on_time += bool(on_time)
         if self._ticks < self.window_ticks:
             return ''
         cpu_s = time.process_time()
         wall_s = time.monotonic()
         ratio = self._on_time / self._ticks
+        late, missed = self._ticks - self._on_time, self._missed
         cpu_per_tick = (cpu_s - self._cpu_start_s) / self._ticks
         cpu_share = (cpu_s - self._cpu_start_s) / max(wall_s - self._wall_start_s, 1e-9)
         self.last_on_time_ratio = ratio
         self.last_cpu_per_tick_us = cpu_per_tick * 1e6
-        self._on_time = self._ticks = 0
+        self._on_time = self._ticks = self._missed = 0
         self._cpu_start_s, self._wall_start_s = cpu_s, wall_s
         if ratio >= OVERLOAD_ON_TIME_RATIO:
             self._reported = False
@@ -186,14 +203,25 @@ class OverloadMonitor:
         if self._reported:
             return ''
         self._reported = True
-        return (
+        head = (
             f'the loop cannot hold {self.rate_hz:g} Hz here: only {ratio:.3f} of the last '
             f'{self.window_ticks} ticks had every command on time (needed: '
             f'{OVERLOAD_ON_TIME_RATIO:g}); this process used {cpu_per_tick * 1e6:.0f} us of CPU '
-            f'per {1e6 / self.rate_hz:.0f} us period ({cpu_share:.2f} of a core). Lower rate_hz '
-            '(`smc-stewart bench rate --sweep` finds the rate that holds; '
-            '`smc-stewart design --rate HZ --synthesize` gives its gains) or compose the graph '
-            'in one process (`smc-stewart launch`)'
+            f'per {1e6 / self.rate_hz:.0f} us period ({cpu_share:.2f} of a core). '
+        )
+        if 2 * missed >= late and cpu_per_tick * self.rate_hz < STALLED_CPU_SHARE:
+            return head + (
+                f'{missed} of the {late} late periods were missed outright: the loop was not '
+                'running when it was due (another process at a higher priority, or the '
+                'hypervisor, had the CPU); check that the graph runs at real-time priority '
+                '(SMC_STEWART_REALTIME_PRIORITY) and what else this machine runs'
+            )
+        hint = ''
+        if not self.composed:
+            hint = ' or compose the graph in one process (`smc-stewart launch`)'
+        return head + (
+            'Lower rate_hz (`smc-stewart bench rate --sweep` finds the rate that holds; '
+            f'`smc-stewart design --rate HZ --synthesize` gives its gains){hint}'
         )
 
     def summary(self) -> dict[str, float]:

@@ -108,9 +108,12 @@ def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
 
 class BridgeNode(GraphNode):
     """Owns the back-end and the plant loop (:class:`~smc_stewart.core.plant_loop.PlantLoop`:
-    tick order, watchdog, command matching, measured pose) and wires them to topics."""
+    tick order, watchdog, command matching, measured pose) and wires them to topics.
 
-    def __init__(self, **kwargs) -> None:
+    ``composed``: the whole graph shares this process (the overload verdict then does not
+    suggest composing it)."""
+
+    def __init__(self, composed: bool = False, **kwargs) -> None:
         super().__init__('bridge', **kwargs)
         params = declare_params(self, DEFAULT_FILES, self._validate)
         self._settings = BridgeSettings(params)
@@ -138,7 +141,7 @@ class BridgeNode(GraphNode):
         self._last_state_mono = time.monotonic()
         self._period = PeriodMonitor(1.0 / s.rate_hz, s.timing_window)
         self._latency_s = SampleWindow(s.timing_window, resolution=1e-6, limit=0.01)
-        self._overload = OverloadMonitor(s.rate_hz)
+        self._overload = OverloadMonitor(s.rate_hz, composed=composed)
 
         qos = m.CONTROL_QOS
         self._state_pub = self.create_publisher(JointState, m.LIMBS_STATE, qos)

@@ -2,7 +2,7 @@
 
 As ros2/examples' ``composed.py``: the node classes know nothing of each other and are the
 same ones that run as separate processes; only the executor (and the process) is shared.
-This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart graph``):
+This is the real-time deployment (``smc-stewart launch``, ``ros2 run smc_stewart composed``):
 
 - Intra-process delivery (:mod:`smc_stewart.nodes.intra_process`, default on): the nodes hand
   their messages to each other directly, in the same executor turn, as rclcpp's
@@ -135,7 +135,7 @@ def main(argv=None) -> int:
     # The controllers before the trajectory: a state sample is handed to the subscriptions in
     # the order they were created, and the commands are what the next tick waits for (the
     # trajectory's reference for the tick after it is not).
-    factories = [BridgeNode]
+    factories = [partial(BridgeNode, composed=True)]
     factories += [partial(LimbControllerNode, limb=i) for i in range(1, N_LIMBS + 1)]
     factories.append(TrajectoryNode)
     if options.record:

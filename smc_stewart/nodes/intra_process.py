@@ -32,6 +32,9 @@ module adds it for the nodes of one process:
   their messages in their buffer until :func:`smc_stewart.nodes.tick_executor.take_pending`.
 - A TRANSIENT_LOCAL subscription created after its publisher has published gets the
   publisher's last ``depth`` messages (the latched ``/platform/enabled``).
+- A tap (:meth:`IntraProcessManager.add_tap`) sees every message published in the process as
+  it is published, whatever a queue's depth: the composed recorder records through one
+  (``nodes/recorder.py``), and publishers count it as a subscription of its topics.
 
 Only nodes of the class :class:`smc_stewart.nodes.common.GraphNode` (every node of this
 package) go through the manager; it is installed by the composed container

@@ -360,8 +360,10 @@ class TickExecutor:
     def _background(self) -> bool | None:
         """Run the due background work that fits in the slack; True if anything ran, None
         if the context was shut down meanwhile."""
-        ran = False
         now_ns = time.monotonic_ns()
+        if now_ns < self._next_background_ns:
+            return False  # nothing due: the common case, after every tick
+        ran = False
         slack = self._slack_ns()
         if now_ns >= self._next_service_poll_ns:
             overdue = now_ns - self._next_service_poll_ns
