@@ -1,8 +1,9 @@
 """scripts/bench_rate_c_probes.py --all: the graph as C messaging probes (eight processes or
 one, in real time or in lockstep, with CPU burnt or the package's computation embedded).
 
-The probes are a measurement tool (the README's floor tables), not part of the package; this
-checks that they still build against the wheels' rcl and close the loop over DDS each way.
+The probes are a measurement tool (the floor tables of docs/performance_history.md), not part
+of the package; this checks that they still build against the wheels' rcl and close the loop
+over DDS each way.
 No assertion on speed: only that the commands came back to the probe bridge.
 """
 

@@ -1,5 +1,6 @@
 """scripts/shell_floor/sitecustomize.py: the core replaced by its first result, and nothing
-else (a measurement tool for the README's shell-floor table, not part of the package)."""
+else (a measurement tool for the shell-floor table of docs/performance_history.md, not part
+of the package)."""
 
 from __future__ import annotations
 
