@@ -29,18 +29,19 @@ class _FakeClocks:
 
 
 def _window(monitor, clocks, late_every: int = 0, missed_every: int = 0, missed: int = 0):
-    """Feed ticks until the monitor gives a verdict; the sentences it returned."""
-    said = []
-    for i in range(1, 10 * monitor.window_ticks):
+    """Feed one window of periods (a tick with missed periods counts 1 + missed); the
+    sentences the monitor returned."""
+    said, periods, i = [], 0, 0
+    while periods < monitor.window_ticks:
+        i += 1
         skip = missed if missed_every and i % missed_every == 0 else 0
         on_time = not (late_every and i % late_every == 0)
         clocks.advance(1 + skip)
+        periods += 1 + skip
         text = monitor.tick(on_time, skip)
         if text:
             said.append(text)
-        if monitor.last_on_time_ratio == monitor.last_on_time_ratio:  # a window ended
-            return said
-    raise AssertionError('no window ended')
+    return said
 
 
 def test_a_loop_that_holds_says_nothing(monkeypatch):
@@ -79,11 +80,8 @@ def test_it_says_so_once_until_a_window_holds_again(monkeypatch):
     clocks = _FakeClocks(monkeypatch, 950e-6, 1e-3)
     monitor = OverloadMonitor(1000.0)
     assert len(_window(monitor, clocks, late_every=10)) == 1
-    monitor.last_on_time_ratio = float('nan')
     assert _window(monitor, clocks, late_every=10) == []  # still overloaded: said already
-    monitor.last_on_time_ratio = float('nan')
     assert _window(monitor, clocks) == []  # held
-    monitor.last_on_time_ratio = float('nan')
     assert len(_window(monitor, clocks, late_every=10)) == 1
     assert monitor.overloaded_windows == 3
 

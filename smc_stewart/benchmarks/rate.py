@@ -67,10 +67,9 @@ def steal_s() -> float:
     periods: the benchmarks report the steal of their window beside the on-time ratio.
     """
     try:
+        # The first line: cpu user nice system idle iowait irq softirq steal ...
         fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
-        return (
-            int(fields[8]) / CLOCK_TICKS_PER_S
-        )  # cpu user nice system idle iowait irq softirq steal
+        return int(fields[8]) / CLOCK_TICKS_PER_S
     except (OSError, IndexError, ValueError):
         return float('nan')
 
@@ -86,8 +85,8 @@ STALLED_RETRIES = 2
 
 def host_stalled(result: dict) -> bool:
     """The hypervisor took more than STALLED_STEAL_SHARE of the CPU in this run's window."""
-    capacity_s = (result.get('cores') or 1) * result['duration_s']
-    return result.get('host_steal_s', 0.0) > STALLED_STEAL_SHARE * capacity_s
+    capacity_s = (result['cores'] or 1) * result['duration_s']
+    return result['host_steal_s'] > STALLED_STEAL_SHARE * capacity_s
 
 
 def holds(result: dict) -> bool:

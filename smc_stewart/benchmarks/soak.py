@@ -77,8 +77,8 @@ def run_soak_benchmark(
     graph = GraphProcesses(specs, log_dir=work_dir / 'logs')
     samples: dict[str, list[tuple[float, int]]] = {spec.name: [] for spec in specs}
     total_s = warmup_s + 60.0 * minutes
-    minute_reports: list[dict[str, str]] = []
-    minute_steal_s: list[float] = []
+    # At each minute's end: the bridge's report and the host's steal counter (rate.steal_s).
+    minute_marks: list[tuple[dict[str, str], float]] = []
     monitor = GraphMonitor('smc_stewart_bench_soak')
     try:
         graph.start()
@@ -100,12 +100,10 @@ def run_soak_benchmark(
                 if progress is not None:
                     progress(now - t0, total_s)
             if now >= next_minute:
-                minute_reports.append(monitor.fresh())
-                minute_steal_s.append(steal_s())
+                minute_marks.append((monitor.fresh(), steal_s()))
                 next_minute += 60.0
             monitor.spin_for(min(0.5, max(0.0, min(next_sample, next_minute) - time.monotonic())))
-        minute_reports.append(monitor.fresh())
-        minute_steal_s.append(steal_s())
+        minute_marks.append((monitor.fresh(), steal_s()))
     finally:
         monitor.close()
         codes = graph.stop()
@@ -121,16 +119,16 @@ def run_soak_benchmark(
             'growth': growth(after) if len(after) >= 4 else None,
             'samples': len(after),
         }
-    pairs = zip(minute_reports[:-1], minute_reports[1:], strict=True)
-    windows = [window_counts(a, b) for a, b in pairs]
+    pairs = list(zip(minute_marks[:-1], minute_marks[1:], strict=True))
+    windows = [window_counts(start, end) for (start, _), (end, _) in pairs]
     minutes_on_time = [
         {
             'on_time_ratio': w['on_time_ratio'],
             'held_ratio': w['held'] / w['ticks'] if w['ticks'] else 0.0,
             'periods': w['periods'],
-            'host_steal_s': b - a,  # CPU time the hypervisor took that minute (rate.steal_s)
+            'host_steal_s': steal_end - steal_start,  # CPU the hypervisor took that minute
         }
-        for w, a, b in zip(windows, minute_steal_s[:-1], minute_steal_s[1:], strict=True)
+        for w, ((_, steal_start), (_, steal_end)) in zip(windows, pairs, strict=True)
     ]
     result = {
         'minutes': minutes,
