@@ -17,7 +17,8 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
-N_LIMBS = 6
+# The installed package (ros2 launch runs this file from share/smc_stewart/launch/).
+from smc_stewart.interfaces import LIMB_NUMBERS
 
 
 def generate_launch_description():
@@ -80,7 +81,7 @@ def generate_launch_description():
     actions += node('composed', None, {'backend': backend, 'mode': mode}, 'composed')
     actions += node('bridge', 'bridge', {'backend': backend}, 'separate')
     actions += node('trajectory', 'trajectory', {}, 'separate')
-    for limb in range(1, N_LIMBS + 1):
+    for limb in LIMB_NUMBERS:
         actions += node(
             'limb_controller', f'limb_controller_{limb}', {'limb': limb, 'mode': mode}, 'separate'
         )

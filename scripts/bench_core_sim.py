@@ -49,8 +49,8 @@ from smc_stewart.benchmarks.tracking import HOLD_BEFORE_S, platform_move
 from smc_stewart.core.dual_stage import MODE_NAMES
 from smc_stewart.core.params import load_params
 from smc_stewart.core.simulation import simulate_limb
+from smc_stewart.interfaces import N_LIMBS
 
-N_LIMBS = 6
 PERTURBATION_KEYS = ('mass_scale', 'friction_scale', 'piezo_gain_scale')
 
 

@@ -28,8 +28,22 @@ from smc_stewart.core.params import (
     require_array,
     require_float,
 )
+from smc_stewart.interfaces import (
+    CLOCK,
+    DIAGNOSTICS,
+    ENABLED,
+    LIMB_NUMBERS,
+    LIMBS_REFERENCE,
+    LIMBS_STATE,
+    NS_PER_S,
+    POSE_MEASURED,
+    POSE_REFERENCE,
+    POSE_SETPOINT,
+    POSE_TRUE,
+    SETPOINT_STATUS,
+    command_topic,
+)
 
-NS_PER_S = 1_000_000_000
 POLL_S = 0.02  # the demo's own node looks at the graph's progress this often (wall s)
 DRAIN_MAX = 50  # callbacks served per poll at most
 RECORDER_DRAIN_S = 1.0  # wall seconds between stopping the graph and stopping the recorder
@@ -37,17 +51,17 @@ RECORDER_DRAIN_S = 1.0  # wall seconds between stopping the graph and stopping t
 # scheduled setpoints reach the trajectory node before the first one is due.
 REALTIME_SCHEDULE_AHEAD_S = 1.0
 RECORDED_TOPICS = (
-    '/clock',
-    '/limbs/reference',
-    '/limbs/state',
-    '/platform/pose',
-    '/platform/pose_reference',
-    '/platform/pose_setpoint',
-    '/platform/setpoint_status',
-    '/sim/platform/pose',
-    '/platform/enabled',
-    '/diagnostics',
-    *(f'/limb_{i}/command' for i in range(1, 7)),
+    CLOCK,
+    LIMBS_REFERENCE,
+    LIMBS_STATE,
+    POSE_MEASURED,
+    POSE_REFERENCE,
+    POSE_SETPOINT,
+    SETPOINT_STATUS,
+    POSE_TRUE,
+    ENABLED,
+    DIAGNOSTICS,
+    *(command_topic(limb) for limb in LIMB_NUMBERS),
 )
 
 
@@ -323,7 +337,7 @@ def run_demo(
     write_overrides(overrides, scenario, realtime)
     files = [*map(str, params_files), str(overrides)]
     logs = out_dir / 'logs'
-    topics = [t for t in RECORDED_TOPICS if not (realtime and t == '/clock')]
+    topics = [t for t in RECORDED_TOPICS if not (realtime and t == CLOCK)]
     # Composed, the recorder is a node of the container (its messages handed over in the
     # process, as rosbag2's composable recorder); otherwise a process of its own.
     recorders = [] if composed else [ProcessSpec(
@@ -355,7 +369,7 @@ def run_demo(
             f'{"real time" if realtime else "lockstep"} at {rate_hz:g} Hz; '
             f'scenario {scenario.end_s:.2f} s'
         )
-        needed = [t for t in topics if t != '/diagnostics']
+        needed = [t for t in topics if t != DIAGNOSTICS]
         if not driver.spin_until(
             lambda: driver.graph_ready(realtime) and driver.recorder_ready(needed),
             scenario.startup_timeout_s,

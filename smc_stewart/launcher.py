@@ -24,8 +24,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from smc_stewart.interfaces import LIMB_NUMBERS
+
 LOG = logging.getLogger(__name__)
-N_LIMBS = 6
 STOP_GRACE_S = 5.0  # seconds between SIGINT and SIGTERM
 KILL_GRACE_S = 3.0  # seconds between SIGTERM and SIGKILL
 PR_SET_PDEATHSIG = 1  # prctl(2) option: the signal this process gets when its parent ends
@@ -138,7 +139,7 @@ def graph_specs(
         ProcessSpec('bridge', 'smc_stewart.nodes.bridge', bridge),
         ProcessSpec('trajectory', 'smc_stewart.nodes.trajectory', list(common)),
     ]
-    for limb in range(1, N_LIMBS + 1):
+    for limb in LIMB_NUMBERS:
         specs.append(
             ProcessSpec(
                 f'limb_controller_{limb}',

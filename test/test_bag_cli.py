@@ -175,6 +175,27 @@ def test_quaternion_to_rpy_follows_rep103():
     np.testing.assert_allclose(quaternion_to_rpy(np.array([q]))[0], [roll, pitch, yaw])
 
 
+def test_plot_rpy_is_the_closed_form_it_replaced():
+    """The plots use core.rotations; on unit quaternions it gives what the plot's own closed
+    form gave (to round-off), and it also normalises a quaternion that is not unit."""
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(2000, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    closed_form = np.stack(
+        [
+            np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+            np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+        ],
+        axis=1,
+    )
+    rpy = quaternion_to_rpy(q)
+    assert rpy.shape == (2000, 3)
+    np.testing.assert_allclose(rpy, closed_form, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(quaternion_to_rpy(3.0 * q), rpy, rtol=0, atol=1e-12)
+
+
 def test_info_of_a_missing_bag_fails_with_one_line(tmp_path):
     done = _cli('info', str(tmp_path / 'nothing'), '--json')
     assert done.returncode == 1

@@ -11,10 +11,9 @@ import os
 from typing import Any
 
 from smc_stewart.bag.reader import BagReader
+from smc_stewart.interfaces import NS_PER_S
 
 __all__ = ['bag_info', 'format_info']
-
-_NS_PER_S = 1e9
 
 
 def bag_info(path: str | os.PathLike) -> dict[str, Any]:
@@ -42,7 +41,7 @@ def bag_info(path: str | os.PathLike) -> dict[str, Any]:
         'message_count': reader.message_count,
         'start_ns': reader.start_ns,
         'end_ns': reader.end_ns,
-        'duration_s': reader.duration_ns / _NS_PER_S,
+        'duration_s': reader.duration_ns / NS_PER_S,
         'topics': {
             name: {
                 'type': topic.type_name,
@@ -57,8 +56,9 @@ def bag_info(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def _stamp(ns: int) -> str:
-    when = dt.datetime.fromtimestamp(ns / _NS_PER_S, tz=dt.UTC)
-    return f'{when:%Y-%m-%d %H:%M:%S.%f} UTC ({ns / _NS_PER_S:.9f} s)'
+    seconds = float(ns) / NS_PER_S  # float(ns) first: the digits shown by earlier versions
+    when = dt.datetime.fromtimestamp(seconds, tz=dt.UTC)
+    return f'{when:%Y-%m-%d %H:%M:%S.%f} UTC ({seconds:.9f} s)'
 
 
 def _qos_summary(profiles: list[dict[str, Any]]) -> str:

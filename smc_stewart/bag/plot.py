@@ -29,6 +29,18 @@ import numpy as np
 from smc_stewart.bag.errors import BagError
 from smc_stewart.bag.export import flatten_message
 from smc_stewart.bag.reader import BagReader
+from smc_stewart.core.rotations import quaternion_to_rpy
+from smc_stewart.interfaces import (
+    LIMB_NUMBERS,
+    LIMBS_REFERENCE,
+    LIMBS_STATE,
+    N_LIMBS,
+    NS_PER_S,
+    POSE_MEASURED,
+    POSE_REFERENCE,
+    reference_joint,
+    tip_joint,
+)
 
 __all__ = [
     'CONTRACT_TOPICS',
@@ -40,14 +52,8 @@ __all__ = [
     'scale_for',
 ]
 
-POSE_REFERENCE = '/platform/pose_reference'
-POSE = '/platform/pose'
-LIMBS_REFERENCE = '/limbs/reference'
-LIMBS_STATE = '/limbs/state'
-CONTRACT_TOPICS = (POSE_REFERENCE, POSE, LIMBS_REFERENCE, LIMBS_STATE)
-N_LIMBS = 6
+CONTRACT_TOPICS = (POSE_REFERENCE, POSE_MEASURED, LIMBS_REFERENCE, LIMBS_STATE)
 MAX_EXTRA_SERIES = 12
-_NS_PER_S = 1e9
 
 _LENGTH_UNITS = ((1e-6, 1e9, 'nm'), (1e-3, 1e6, 'um'), (1.0, 1e3, 'mm'))
 _ANGLE_UNITS = ((1e-6, 1e9, 'nrad'), (1e-3, 1e6, 'urad'), (1.0, 1e3, 'mrad'))
@@ -61,15 +67,6 @@ def scale_for(values: np.ndarray, angle: bool = False) -> tuple[float, str]:
         if peak < limit:
             return factor, unit
     return 1.0, 'rad' if angle else 'm'
-
-
-def quaternion_to_rpy(q_xyzw: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw [rad] (REP 103, R = Rz(yaw) Ry(pitch) Rx(roll)) of (N, 4) quaternions."""
-    x, y, z, w = np.asarray(q_xyzw, dtype=float).T
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=1)
 
 
 class PlotData:
@@ -118,12 +115,12 @@ def load_plot_data(bag: str | os.PathLike, extra_topics: Sequence[str] = ()) -> 
     rows: dict[str, list[tuple[float, Any]]] = {t: [] for t in [*present, *extra_topics]}
     t0 = reader.start_ns
     for msg, decoded in reader.decoded_messages(rows):
-        rows[msg.topic].append(((msg.log_time_ns - t0) / _NS_PER_S, decoded))
+        rows[msg.topic].append(((msg.log_time_ns - t0) / NS_PER_S, decoded))
     data = PlotData()
     for topic in present:
         if not rows[topic]:
             continue
-        if topic in (POSE_REFERENCE, POSE):
+        if topic in (POSE_REFERENCE, POSE_MEASURED):
             data.poses[topic] = _pose_series(rows[topic])
         else:
             data.joints[topic] = _joint_series(rows[topic])
@@ -150,11 +147,11 @@ def limb_tracking_errors(data: PlotData) -> tuple[np.ndarray, np.ndarray] | None
     t_ref, ref_names, ref = data.joints[LIMBS_REFERENCE]
     t_state, state_names, state = data.joints[LIMBS_STATE]
     errors = np.full((t_state.size, N_LIMBS), np.nan)
-    for i in range(1, N_LIMBS + 1):
-        if f'limb_{i}' not in ref_names or f'limb_{i}_tip' not in state_names:
+    for i in LIMB_NUMBERS:
+        if reference_joint(i) not in ref_names or tip_joint(i) not in state_names:
             continue
-        r = ref[:, ref_names.index(f'limb_{i}')]
-        y = state[:, state_names.index(f'limb_{i}_tip')]
+        r = ref[:, ref_names.index(reference_joint(i))]
+        y = state[:, state_names.index(tip_joint(i))]
         ok = np.isfinite(r)
         if ok.sum() < 1:
             continue
@@ -189,7 +186,7 @@ def plot_bag(
     fig, axes = plt.subplots(n_panels, 1, figsize=(11, 3.0 * n_panels), sharex=True)
     fig.suptitle(f'{Path(bag).name}: reference vs measured', fontsize=13)
     ref = data.poses.get(POSE_REFERENCE)
-    meas = data.poses.get(POSE)
+    meas = data.poses.get(POSE_MEASURED)
     origin = ref[1][0] if ref else (meas[1][0] if meas else np.zeros(3))
     colors = ('tab:blue', 'tab:orange', 'tab:green')
 
@@ -211,7 +208,7 @@ def plot_bag(
         ax.set_ylabel(f'displacement [{unit}]')
         ax.legend(ncol=6, fontsize=8, loc='best')
     else:
-        _note(ax, f'no {POSE_REFERENCE} / {POSE} in bag')
+        _note(ax, f'no {POSE_REFERENCE} / {POSE_MEASURED} in bag')
     ax.set_title('Platform translation (from first reference sample)')
 
     ax = axes[1]
@@ -224,7 +221,7 @@ def plot_bag(
         ax.set_ylabel(f'angle [{unit}]')
         ax.legend(ncol=6, fontsize=8, loc='best')
     else:
-        _note(ax, f'no {POSE_REFERENCE} / {POSE} in bag')
+        _note(ax, f'no {POSE_REFERENCE} / {POSE_MEASURED} in bag')
     ax.set_title('Platform orientation (roll, pitch, yaw; REP 103)')
 
     ax = axes[2]

@@ -22,6 +22,7 @@ from typing import Any
 import yaml
 
 from smc_stewart.bag.errors import BagError
+from smc_stewart.interfaces import ns_to_sec_nanosec, sec_nanosec_to_ns
 
 __all__ = [
     'DURATION_INFINITE_NS',
@@ -33,7 +34,6 @@ __all__ = [
 ]
 
 DURATION_INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE, {9223372036 s, 854775807 ns}
-_NS_PER_S = 1_000_000_000
 
 # Integer values of the rmw enums (metadata version <= 8) -> version 9 names.
 _HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
@@ -57,12 +57,12 @@ class YamlDumper(yaml.SafeDumper):
 
 
 def _duration_dict(ns: int) -> dict[str, int]:
-    ns = min(int(ns), DURATION_INFINITE_NS)
-    return {'sec': ns // _NS_PER_S, 'nsec': ns % _NS_PER_S}
+    sec, nsec = ns_to_sec_nanosec(min(int(ns), DURATION_INFINITE_NS))
+    return {'sec': sec, 'nsec': nsec}
 
 
 def _duration_ns(value: Mapping[str, Any]) -> int:
-    return int(value['sec']) * _NS_PER_S + int(value['nsec'])
+    return sec_nanosec_to_ns(value['sec'], value['nsec'])
 
 
 def qos_dict_from_rclpy(profile: Any) -> dict[str, Any]:

@@ -13,10 +13,9 @@ from typing import Any
 
 from smc_stewart.bag.reader import BagMessage, BagReader
 from smc_stewart.core.params import ConfigError, require_float, require_int
+from smc_stewart.interfaces import NS_PER_S
 
 __all__ = ['PlaybackOptions', 'playback_schedule']
-
-_NS_PER_S = 1e9
 
 
 @dataclass(frozen=True)
@@ -103,8 +102,8 @@ def playback_schedule(
         Number of passes when looping (default: endless if ``options.loop``, else one).
     """
     topics: Iterable[str] | None = options.topics or None
-    first_ns = reader.start_ns + int(round(options.start_offset_s * _NS_PER_S))
-    span_s = max(0.0, (reader.end_ns - first_ns) / _NS_PER_S / options.rate)
+    first_ns = reader.start_ns + int(round(options.start_offset_s * NS_PER_S))
+    span_s = max(0.0, (reader.end_ns - first_ns) / NS_PER_S / options.rate)
     n_passes = passes if passes is not None else (None if options.loop else 1)
     k = 0
     while n_passes is None or k < n_passes:
@@ -112,7 +111,7 @@ def playback_schedule(
         any_message = False
         for message in reader.messages(topics=topics, start_ns=first_ns):
             any_message = True
-            yield base_s + (message.log_time_ns - first_ns) / _NS_PER_S / options.rate, message
+            yield base_s + (message.log_time_ns - first_ns) / NS_PER_S / options.rate, message
         if not any_message:
             return
         k += 1

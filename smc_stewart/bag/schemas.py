@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from smc_stewart.bag.errors import BagError
+from smc_stewart.interfaces import NS_PER_S
 
 __all__ = [
     'SCHEMA_ENCODING',
@@ -183,4 +184,4 @@ def leading_stamp_ns(data: bytes) -> int:
         sec, nanosec = layout.unpack_from(data, _CDR_HEADER_BYTES)
     except struct.error as exc:
         raise BagError(f'CDR message of {len(data)} bytes is too short for a stamp') from exc
-    return sec * 1_000_000_000 + nanosec
+    return sec * NS_PER_S + nanosec

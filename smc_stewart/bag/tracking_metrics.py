@@ -16,18 +16,21 @@ import numpy as np
 
 from smc_stewart.bag.errors import BagError
 from smc_stewart.bag.reader import BagReader
-
-POSE_REFERENCE = '/platform/pose_reference'
-POSE_MEASURED = '/platform/pose'
-POSE_TRUE = '/sim/platform/pose'
-LIMBS_REFERENCE = '/limbs/reference'
-LIMBS_STATE = '/limbs/state'
-N_LIMBS = 6
-NS_PER_S = 1e9
+from smc_stewart.interfaces import (
+    LIMBS_REFERENCE,
+    LIMBS_STATE,
+    NS_PER_S,
+    POSE_MEASURED,
+    POSE_REFERENCE,
+    POSE_TRUE,
+    REFERENCE_JOINTS,
+    TIP_JOINTS,
+    sec_nanosec_to_ns,
+)
 
 
 def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return sec_nanosec_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
 
 
 @dataclass
@@ -77,8 +80,6 @@ def load_run(bag: str | os.PathLike, from_s: float | None = None) -> RunSeries:
     poses: dict[str, dict[int, tuple[float, float, float]]] = {POSE_REFERENCE: {}, source: {}}
     limb_ref: dict[int, list[float]] = {}
     limb_tip: dict[int, list[float]] = {}
-    tip_names = [f'limb_{i}_tip' for i in range(1, N_LIMBS + 1)]
-    ref_names = [f'limb_{i}' for i in range(1, N_LIMBS + 1)]
     for msg, decoded in reader.decoded_messages(needed):
         stamp = _stamp_ns(decoded)
         if msg.topic in poses:
@@ -86,10 +87,10 @@ def load_run(bag: str | os.PathLike, from_s: float | None = None) -> RunSeries:
             poses[msg.topic][stamp] = (p.x, p.y, p.z)
         elif msg.topic == LIMBS_REFERENCE:
             index = {n: k for k, n in enumerate(decoded.name)}
-            limb_ref[stamp] = [decoded.position[index[n]] for n in ref_names]
+            limb_ref[stamp] = [decoded.position[index[n]] for n in REFERENCE_JOINTS]
         else:
             index = {n: k for k, n in enumerate(decoded.name)}
-            limb_tip[stamp] = [decoded.position[index[n]] for n in tip_names]
+            limb_tip[stamp] = [decoded.position[index[n]] for n in TIP_JOINTS]
     first_ns = -1 if from_s is None else int(round(from_s * NS_PER_S))
     common = sorted(s for s in set(poses[POSE_REFERENCE]) & set(poses[source]) if s >= first_ns)
     limb_common = sorted(s for s in set(limb_ref) & set(limb_tip) if s >= first_ns)

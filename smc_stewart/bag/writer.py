@@ -41,6 +41,7 @@ from smc_stewart.bag.metadata import (
 from smc_stewart.bag.qos import dump_qos_profiles
 from smc_stewart.bag.schemas import SCHEMA_ENCODING, message_definition, type_description_hash
 from smc_stewart.core.params import require_float, require_int, require_str
+from smc_stewart.interfaces import NS_PER_S
 
 __all__ = ['COMPRESSIONS', 'BagWriter', 'McapFileWriter', 'WriterOptions']
 
@@ -52,7 +53,6 @@ COMPRESSIONS = {
     'none': CompressionType.NONE,
 }
 MIN_CHUNK_SIZE_BYTES = 1024
-_NS_PER_S = 1_000_000_000
 _MESSAGE_RECORD_OVERHEAD_BYTES = 31  # opcode, length, channel, sequence, two times
 
 
@@ -463,7 +463,7 @@ class BagWriter:
             return True
         if opts.max_file_duration_s:
             span_ns = log_time_ns - current.info.starting_time_ns
-            return span_ns >= opts.max_file_duration_s * _NS_PER_S
+            return span_ns >= opts.max_file_duration_s * NS_PER_S
         return False
 
     def _split(self) -> None:

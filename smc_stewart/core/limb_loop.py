@@ -37,10 +37,10 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from smc_stewart.core.params import require_float, require_int
+from smc_stewart.interfaces import NS_PER_S
 
 __all__ = ['Command', 'LimbLoop', 'LimbLoopSettings']
 
-NS_PER_S = 1_000_000_000
 REFERENCE_BUFFER = 64  # references kept by stamp (lockstep look-up)
 # In a sustained hold the law restarts once per this many samples (module docstring).
 HOLD_RESTART_SAMPLES = 10

@@ -35,10 +35,9 @@ from smc_stewart.core.trajectory import (
     TrajectorySample,
     limb_references,
 )
+from smc_stewart.interfaces import BASE_FRAME
 
 __all__ = ['RejectedSetpoint', 'Setpoint', 'MotionPlanner', 'Reference']
-
-BASE_FRAME = 'base'
 
 
 class RejectedSetpoint(ValueError):  # noqa: N818 (reads as a verdict at call sites)

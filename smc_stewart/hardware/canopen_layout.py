@@ -36,6 +36,7 @@ from smc_stewart.core.params import (
     require_str,
 )
 from smc_stewart.hardware.bus_load import BusTiming, CycleLoad, cycle_load
+from smc_stewart.interfaces import N_LIMBS
 
 __all__ = [
     'CanopenLayout',
@@ -46,7 +47,6 @@ __all__ = [
     'with_canopen_defaults',
 ]
 
-N_LIMBS = 6
 PREFIX = 'canopen.'
 
 # Object dictionary indices (CiA 301 / 401 / 402).

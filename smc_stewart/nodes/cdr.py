@@ -29,6 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from smc_stewart.interfaces import NS_PER_S
+
 __all__ = [
     'ENCAPSULATION_CDR_LE',
     'encode_diagnostic_array',
@@ -42,7 +44,6 @@ __all__ = [
 
 ENCAPSULATION_CDR_LE = b'\x00\x01\x00\x00'  # representation CDR_LE, options 0
 _HEADER_BYTES = len(ENCAPSULATION_CDR_LE)
-_NS_PER_S = 1_000_000_000
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time: int32 sec, uint32 nanosec
 _DOUBLE = np.dtype('<f8')
 
@@ -194,7 +195,7 @@ class _Layout:
 
     def _new(self, stamp_ns: int) -> bytearray:
         out = bytearray(self._template)
-        sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
+        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
         try:
             _STAMP.pack_into(out, self._stamp_offset, sec, nanosec)
         except struct.error as exc:
@@ -205,7 +206,7 @@ class _Layout:
 
     def _stamp_of(self, data: bytes) -> int:
         sec, nanosec = _STAMP.unpack_from(data, self._stamp_offset)
-        return sec * _NS_PER_S + nanosec
+        return sec * NS_PER_S + nanosec
 
 
 def _put_doubles(out: bytearray, offset: int | None, count: int, values, what: str) -> None:
@@ -275,7 +276,7 @@ class JointStateLayout(_Layout):
             if data is not self._last_encoded and not self.matches(data):
                 return None
             sec, nanosec = _STAMP.unpack_from(data, stamp_offset)
-            values = [sec * _NS_PER_S + nanosec]
+            values = [sec * NS_PER_S + nanosec]
             for packer, offset in parts:
                 values.extend(packer.unpack_from(data, offset))
             return tuple(values)
@@ -408,7 +409,7 @@ class _Writer:
 
     def stamp(self, stamp_ns: int) -> None:
         self._align(4)
-        self.data += _STAMP.pack(*divmod(int(stamp_ns), _NS_PER_S))
+        self.data += _STAMP.pack(*divmod(int(stamp_ns), NS_PER_S))
 
     def octet(self, value: int) -> None:
         self.data.append(value)

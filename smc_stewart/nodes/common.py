@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.time_source import TimeSource
 
 from smc_stewart.core.params import ConfigError, load_params
+from smc_stewart.interfaces import CLOCK
 from smc_stewart.nodes import intra_process
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
@@ -125,7 +126,7 @@ def poll_sim_clock(node: Node) -> Callable[[], None]:
     """
     from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
-    clock_subs = [sub for sub in node.subscriptions if sub.topic_name == '/clock']
+    clock_subs = [sub for sub in node.subscriptions if sub.topic_name == CLOCK]
     for sub in clock_subs:
         set_polled(sub)
 

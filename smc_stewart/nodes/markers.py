@@ -13,6 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from smc_stewart.core.geometry import PlatformGeometry
 from smc_stewart.core.kinematics import Pose
+from smc_stewart.interfaces import BASE_FRAME
 
 NAMESPACE = 'smc_stewart'
 LINE_WIDTH_M = 0.004
@@ -25,7 +26,7 @@ def _points(rows: np.ndarray) -> list[Point]:
 
 def _marker(marker_id: int, kind: int, stamp: Time, rgba) -> Marker:
     marker = Marker()
-    marker.header.frame_id = 'base'
+    marker.header.frame_id = BASE_FRAME
     marker.header.stamp = stamp
     marker.ns = NAMESPACE
     marker.id = marker_id

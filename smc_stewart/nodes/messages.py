@@ -1,9 +1,13 @@
-"""Topic names, joint names, QoS and message <-> array conversion (ARCHITECTURE.md section 2).
+"""QoS, wire layouts and message <-> array conversion of the graph (ARCHITECTURE.md section 2).
 
 The only place that knows the wire layout: nodes call these helpers and hand numpy arrays
 to core objects. The per-tick topics travel as raw CDR both ways: the layouts below (see
 :mod:`smc_stewart.nodes.cdr`) encode what the nodes publish, and :class:`RawReader` decodes
 what they take, falling back to rclpy's deserialisation for a message of another shape.
+
+The names (topics, services, frames, joints) and shared constants are defined once, without
+rclpy, in :mod:`smc_stewart.interfaces`; this module re-exports them (``messages.LIMBS_STATE``)
+so the nodes find them beside the QoS profiles.
 """
 
 from __future__ import annotations
@@ -25,44 +29,41 @@ from sensor_msgs.msg import JointState
 
 from smc_stewart.bag import schemas
 from smc_stewart.bag.errors import BagError
+from smc_stewart.interfaces import (  # noqa: F401 (re-exported: messages.POSE_SETPOINT, ...)
+    BASE_FRAME,
+    CLOCK,
+    DIAGNOSTICS,
+    ENABLE_SERVICE,
+    ENABLED,
+    HOLD_SERVICE,
+    LIMB_NUMBERS,
+    LIMBS_REFERENCE,
+    LIMBS_STATE,
+    MARKERS,
+    N_LIMBS,
+    NS_PER_S,
+    PLATFORM_FRAME,
+    POSE_MEASURED,
+    POSE_REFERENCE,
+    POSE_SETPOINT,
+    POSE_TRUE,
+    REFERENCE_JOINTS,
+    SERVICES,
+    SETPOINT_STATUS,
+    START_SERVICE,
+    STATE_JOINTS,
+    TIP_JOINTS,
+    TOPICS,
+    WRENCH_SETPOINT,
+    command_joints,
+    command_topic,
+    macro_joint,
+    ns_to_sec_nanosec,
+    reference_joint,
+    sec_nanosec_to_ns,
+    tip_joint,
+)
 from smc_stewart.nodes import cdr
-
-N_LIMBS = 6
-BASE_FRAME = 'base'
-PLATFORM_FRAME = 'platform'
-
-# Topics (contract).
-POSE_SETPOINT = '/platform/pose_setpoint'
-POSE_REFERENCE = '/platform/pose_reference'
-POSE_MEASURED = '/platform/pose'
-LIMBS_REFERENCE = '/limbs/reference'
-LIMBS_STATE = '/limbs/state'
-MARKERS = '/platform/markers'
-DIAGNOSTICS = '/diagnostics'
-CLOCK = '/clock'
-# Topics of ours beyond the contract.
-SETPOINT_STATUS = '/platform/setpoint_status'  # DiagnosticStatus: verdict on each setpoint
-ENABLED = '/platform/enabled'  # std_msgs/Bool, latched: False while the bridge holds
-POSE_TRUE = '/sim/platform/pose'  # sim back-end only: FK of the true (noise-free) limb lengths
-ENABLE_SERVICE = '/bridge/enable'  # std_srvs/Trigger: explicit re-enable after a safe hold
-HOLD_SERVICE = '/bridge/hold'  # std_srvs/Trigger: operator stop, latched hold (reason "operator")
-START_SERVICE = '/bridge/start'  # std_srvs/Trigger: start lockstep ticking (autostart false)
-
-
-def command_topic(limb: int) -> str:
-    """``/limb_<i>/command`` for limb 1..6."""
-    return f'/limb_{limb}/command'
-
-
-REFERENCE_JOINTS = [f'limb_{i}' for i in range(1, N_LIMBS + 1)]
-STATE_JOINTS = [
-    name for i in range(1, N_LIMBS + 1) for name in (f'limb_{i}_macro', f'limb_{i}_tip')
-]
-
-
-def command_joints(limb: int) -> list[str]:
-    return [f'limb_{limb}_motor', f'limb_{limb}_piezo']
-
 
 # The wire layouts of the per-tick messages this package publishes (ARCHITECTURE.md section 2).
 STATE_LAYOUT = cdr.JointStateLayout(
@@ -72,7 +73,7 @@ REFERENCE_LAYOUT = cdr.JointStateLayout(
     REFERENCE_JOINTS, BASE_FRAME, n_position=N_LIMBS, n_velocity=N_LIMBS
 )
 COMMAND_LAYOUTS = {
-    limb: cdr.JointStateLayout(command_joints(limb), n_effort=2) for limb in range(1, N_LIMBS + 1)
+    limb: cdr.JointStateLayout(command_joints(limb), n_effort=2) for limb in LIMB_NUMBERS
 }
 POSE_LAYOUT = cdr.PoseStampedLayout(BASE_FRAME)
 CLOCK_LAYOUT = cdr.ClockLayout()
@@ -102,12 +103,12 @@ LATCHED_QOS = QoSProfile(
 
 
 def stamp_to_ns(stamp: Time) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return sec_nanosec_to_ns(stamp.sec, stamp.nanosec)
 
 
 def ns_to_stamp(ns: int, out: Time | None = None) -> Time:
     out = out if out is not None else Time()
-    out.sec, out.nanosec = divmod(int(ns), 1_000_000_000)
+    out.sec, out.nanosec = ns_to_sec_nanosec(ns)
     return out
 
 
@@ -145,8 +146,8 @@ def state_arrays(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
         return values[:, 0].copy(), values[:, 1].copy()
     index = {name: i for i, name in enumerate(msg.name)}
     pos = np.asarray(msg.position, dtype=float)
-    macro = np.array([pos[index[f'limb_{i}_macro']] for i in range(1, N_LIMBS + 1)])
-    tip = np.array([pos[index[f'limb_{i}_tip']] for i in range(1, N_LIMBS + 1)])
+    macro = np.array([pos[index[macro_joint(i)]] for i in LIMB_NUMBERS])
+    tip = np.array([pos[index[tip_joint(i)]] for i in LIMB_NUMBERS])
     return macro, tip
 
 

@@ -36,13 +36,13 @@ from smc_stewart.bag.qos import rclpy_qos_from_dicts
 from smc_stewart.bag.reader import BagReader
 from smc_stewart.bag.replay import PlaybackOptions, playback_schedule
 from smc_stewart.core.params import ConfigError, load_params
+from smc_stewart.interfaces import CLOCK, NS_PER_S, ns_to_sec_nanosec
 from smc_stewart.nodes.common import init_ros, parse_node_args
 from smc_stewart.nodes.recorder import message_class
 
 __all__ = ['PlayerNode', 'main', 'run_player']
 
 NODE_NAME = 'player'
-CLOCK_TOPIC = '/clock'
 SUBSCRIBER_POLL_S = 0.05  # seconds between subscription-count checks
 ACKNOWLEDGE_TIMEOUT_S = 5.0  # at the end, wait this long for reliable subscribers to confirm
 
@@ -91,7 +91,7 @@ class PlayerNode(Node):
             from rosgraph_msgs.msg import Clock as ClockMsg
 
             self._clock_msg_type = ClockMsg
-            self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QoSProfile(depth=10))
+            self._clock_pub = self.create_publisher(ClockMsg, CLOCK, QoSProfile(depth=10))
         self.published = 0
         self.done = False
         self.error: BagError | None = None
@@ -106,7 +106,7 @@ class PlayerNode(Node):
 
     def _publish_clock(self, stamp_ns: int) -> None:
         msg = self._clock_msg_type()
-        msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.clock.sec, msg.clock.nanosec = ns_to_sec_nanosec(stamp_ns)
         self._clock_pub.publish(msg)
 
     def _wait_for_subscribers(self) -> bool:
@@ -129,7 +129,7 @@ class PlayerNode(Node):
             return
         if self._stop.wait(self.options.delay_s):
             return
-        clock_period_ns = int(1e9 / self.options.clock_rate_hz)
+        clock_period_ns = int(NS_PER_S / self.options.clock_rate_hz)
         last_clock_ns: int | None = None
         start = time.monotonic()
         try:

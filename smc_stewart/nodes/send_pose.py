@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from smc_stewart.interfaces import BASE_FRAME, NS_PER_S
+
 POSITION_MATCH_M = 1e-12
 EXIT_ACCEPTED, EXIT_REJECTED, EXIT_NO_ANSWER = 0, 1, 3
 
@@ -34,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         '--at', type=float, default=0.0, metavar='S',
         help="start time on the graph's clock (s); default 0 = now",
     )  # fmt: skip
-    parser.add_argument('--frame', default='base', help='frame_id of the setpoint (base)')
+    parser.add_argument(
+        '--frame', default=BASE_FRAME, help=f'frame_id of the setpoint ({BASE_FRAME})'
+    )
     parser.add_argument(
         '--timeout', type=float, default=10.0, metavar='S',
         help='seconds to wait for a trajectory node and its verdict',
@@ -88,7 +92,7 @@ def send(args: argparse.Namespace, ros_args: list[str]) -> int:
             return EXIT_NO_ANSWER
         time.sleep(0.2)  # let the verdict subscription match on the trajectory's side too
         msg = PoseStamped()
-        stamp_ns = int(round(args.at * 1e9))
+        stamp_ns = int(round(args.at * NS_PER_S))
         m.fill_pose(msg, position, quaternion, stamp_ns)
         msg.header.frame_id = args.frame
         pub.publish(msg)

@@ -36,12 +36,12 @@ from std_msgs.msg import Bool
 from smc_stewart.core.kinematics import Pose
 from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
 from smc_stewart.core.params import require_float
+from smc_stewart.interfaces import NS_PER_S
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import GraphNode, declare_params, parse_node_args, run_nodes
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 DEFAULT_FILES = ('system', 'platform', 'trajectory')
-NS_PER_S = 1_000_000_000
 
 
 def _validate(params: dict) -> None:
