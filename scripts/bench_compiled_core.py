@@ -5,7 +5,8 @@ Prints one JSON object with a key per section (:data:`SECTIONS`, one function ea
 sections join the same dict):
 
 - ``controller``: one limb-controller tick in each mode: the reference
-  ``DualStageController.step`` and the compiled ``CompiledLimbController.step`` for n = 1
+  ``LimbController.step`` (core/dual_stage.py) and the compiled
+  ``CompiledLimbController.step`` for n = 1
   and n = 6, and ``step_one`` (n = 1), over ``--steps`` ticks of inputs recorded from a
   reference closed loop (6 limbs, sigmoid moves, reference plant): side by side in one loop
   (``interleaved``) and each alone (``back_to_back``), see :func:`controller`.
@@ -41,9 +42,9 @@ from smc_stewart.core.dual_stage import MODES, make_limb_controller
 from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
 from smc_stewart.core.params import load_params
 from smc_stewart.core.simulation import sigmoid_profile
+from smc_stewart.interfaces import BASE_FRAME, N_LIMBS
 
 PERIOD_S = 1e-3
-N_LIMBS = 6
 AMPLITUDES_M = np.array([2e-6, 9e-6, 50e-6, 0.3e-3, 1.0e-3, 1.5e-3])
 
 
@@ -220,7 +221,9 @@ def planner(steps: int) -> dict[str, Any]:
         for impl in ('reference', 'compiled'):
             planner = MotionPlanner.from_params({**params, 'core.implementation': impl})
             goal = planner.geometry.home_position_m + np.array([2e-4, 0.0, 0.0])
-            planner.submit(goal, matrix_to_quaternion(rpy_to_matrix(np.array(rpy))), 'base', 0.0)
+            planner.submit(
+                goal, matrix_to_quaternion(rpy_to_matrix(np.array(rpy))), BASE_FRAME, 0.0
+            )
             planners[impl] = planner
 
         def tick(planner):

@@ -1,6 +1,6 @@
 """The compiled limb controllers (``core/compiled/limb_law.py``) against the reference.
 
-Replays: the reference :class:`~smc_stewart.core.dual_stage.DualStageController` drives the
+Replays: the reference controller of the mode (:mod:`~smc_stewart.core.dual_stage`) drives the
 reference plant (:class:`~smc_stewart.core.dual_stage_limb.DualStageLimbPlant`, 6 limbs,
 1 kHz, the configured transport delay) along sigmoid references; the compiled controller gets
 the same inputs every tick (copies), and every command must equal the reference's to a
@@ -33,7 +33,7 @@ from smc_stewart.core.compiled.limb_law import CompiledLimbController
 from smc_stewart.core.dual_stage import (
     MODE_ALIASES,
     MODES,
-    DualStageController,
+    LimbController,
     make_limb_controller,
 )
 from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
@@ -104,7 +104,8 @@ def _pair(params, mode, overrides=None, n=N):
     p = {**params, **(overrides or {})}
     reference = make_limb_controller({**p, 'core.implementation': 'reference'}, n, TS, mode)
     compiled = make_limb_controller(p, n, TS, mode)
-    assert type(reference) is DualStageController
+    assert isinstance(reference, LimbController)
+    assert reference.mode == mode
     assert type(compiled) is CompiledLimbController
     return reference, compiled
 
@@ -363,7 +364,7 @@ def test_the_aliases_resolve_to_the_compiled_modes(params, alias):
 
 def test_the_implementation_parameter_picks_the_class(params):
     without = {k: v for k, v in params.items() if k != 'core.implementation'}
-    assert type(make_limb_controller(without, 1, TS)) is DualStageController
+    assert isinstance(make_limb_controller(without, 1, TS), LimbController)
     with pytest.raises(ValueError, match='turbo'):
         CompiledLimbController(make_limb_controller(params, 1, TS).cfg, 1, TS, 'turbo')
 

@@ -40,7 +40,7 @@ def test_the_resolution_must_be_positive():
 
 
 def _piezo_model():
-    from smc_stewart.core.dual_stage import LimbControlConfig
+    from smc_stewart.core.limb_config import LimbControlConfig
     from smc_stewart.core.params import load_params
 
     return LimbControlConfig.from_params(load_params(('system', 'limb'))).micro_model

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from smc_stewart.core.disturbance_observer import NominalModel
-from smc_stewart.core.dual_stage import LimbControlConfig, ObserverGains
+from smc_stewart.core.limb_config import LimbControlConfig, ObserverGains
 from smc_stewart.core.lugre import LuGreParams
 from smc_stewart.core.params import ConfigError
 from smc_stewart.core.pid import PidGains

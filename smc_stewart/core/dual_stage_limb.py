@@ -89,7 +89,7 @@ class DualStageLimbPlant:
         sensors: SensorParams,
         n_limbs: int = 6,
         period_s: float = 1e-3,
-        substeps: int = 5,
+        substeps: int = 3,
         environment_stiffness_n_per_m: np.ndarray | float = 0.0,
         environment_damping_n_s_per_m: np.ndarray | float = 0.0,
         environment_contact_m: np.ndarray | float = 0.0,

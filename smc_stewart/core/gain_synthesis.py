@@ -4,7 +4,7 @@
 analyses (macro and micro SMC (2.15), the macro and micro disturbance observers (4.2)-(4.9),
 the force observer (4.14)-(4.16), both PID baselines) for a loop rate ``f = 1 / T_s`` and
 ``control.transport_delay_samples = d``. It uses only the nominal models of
-:class:`~smc_stewart.core.dual_stage.LimbControlConfig` (and the bristle stiffness of the
+:class:`~smc_stewart.core.limb_config.LimbControlConfig` (and the bristle stiffness of the
 LuGre friction), so another plant in the parameters gives other gains. Closed form, no
 search; :func:`~smc_stewart.core.design.analyse` checks the result, perturbed cases
 included (``smc-stewart design --rate HZ --synthesize``).
@@ -144,7 +144,7 @@ import textwrap
 from collections.abc import Mapping
 from typing import Any
 
-from smc_stewart.core.dual_stage import LimbControlConfig
+from smc_stewart.core.limb_config import LimbControlConfig
 from smc_stewart.core.lugre import LuGreParams
 from smc_stewart.core.params import ConfigError, require_int
 
@@ -288,7 +288,7 @@ def synthesize_gains(params: Mapping[str, Any], rate_hz: float) -> dict[str, Any
         Flattened ``config/limb.yaml`` (+ overrides): the nominal plant
         (``plant.ball_screw.*``, ``plant.piezo.*``, ``plant.friction.sigma0_n_per_m``) and
         ``control.transport_delay_samples``. The ``control.*`` gains in it are validated
-        (:class:`~smc_stewart.core.dual_stage.LimbControlConfig`) but not used.
+        (:class:`~smc_stewart.core.limb_config.LimbControlConfig`) but not used.
     rate_hz : float
         Loop rate to design for (Hz, > 0).
 

@@ -28,15 +28,14 @@ from smc_stewart.core.params import (
     require_bool,
     require_float,
 )
+from smc_stewart.interfaces import N_LIMBS
 
 __all__ = [
-    'N_LIMBS',
+    'N_LIMBS',  # re-exported from smc_stewart.interfaces
     'MIN_JOINT_SEPARATION_M',
     'PlatformGeometry',
     'polar_joints',
 ]
-
-N_LIMBS = 6
 
 # Two joints of one plate closer than this (m) are treated as coincident: the 6x6 Jacobian
 # would be (nearly) singular and the joint hardware could not be built.
@@ -131,7 +130,7 @@ class PlatformGeometry:
     ball_screw_stroke_m: np.ndarray = 0.025  # type: ignore[assignment]
     ball_screw_home_position_m: np.ndarray = 0.0125  # type: ignore[assignment]
     piezo_stroke_m: np.ndarray = 2e-5  # type: ignore[assignment]
-    piezo_home_position_m: np.ndarray = 0.0  # type: ignore[assignment]
+    piezo_home_position_m: np.ndarray = 1e-5  # type: ignore[assignment]
     base_joint_max_angle_rad: float | None = None
     platform_joint_max_angle_rad: float | None = None
     condition_number_max: float = 1000.0

@@ -609,8 +609,6 @@ def forward_kinematics(
         raise ValueError(f'tol_m = {tol_m!r}: must be > 0')
     if seed is None:
         seed = Pose.home(geometry)
-    if L.ndim == 1 and seed.position_m.ndim == 1 and seed.rotation.ndim == 2:
-        return _forward_single(geometry, L, seed, tol_m, max_iterations)
     batch = L.shape[:-1]
     flat = L.reshape(-1, N_LIMBS)
     n = flat.shape[0]
@@ -677,56 +675,6 @@ def _newton_step(J: np.ndarray, err: np.ndarray) -> np.ndarray:
     return dx
 
 
-def _forward_single(
-    geometry: PlatformGeometry, L: np.ndarray, seed: Pose, tol_m: float, max_iterations: int
-) -> FkResult:
-    """The per-tick path of :func:`forward_kinematics`: one length set, no batch bookkeeping."""
-    a, b_t = geometry.base_joints_m, geometry.platform_joints_m.T
-    p = np.array(seed.position_m, dtype=float)
-    R = np.array(seed.rotation, dtype=float)
-    J = np.empty((N_LIMBS, 6))
-    for step in range(max_iterations + 1):
-        rb = (R @ b_t).T
-        d = rb + (p - a)
-        lengths = np.sqrt(np.einsum('ij,ij->i', d, d))
-        err = L - lengths
-        residual = float(np.max(np.abs(err)))
-        if residual <= tol_m:
-            break
-        if step == max_iterations:
-            raise _not_converged(L, residual, tol_m, max_iterations)
-        u = d / lengths[:, None]
-        J[:, :3] = u
-        J[:, 3] = rb[:, 1] * u[:, 2] - rb[:, 2] * u[:, 1]
-        J[:, 4] = rb[:, 2] * u[:, 0] - rb[:, 0] * u[:, 2]
-        J[:, 5] = rb[:, 0] * u[:, 1] - rb[:, 1] * u[:, 0]
-        dx = _newton_step(J, err)
-        p += dx[:3]
-        R = _rotvec_matrix_single(dx[3], dx[4], dx[5]) @ R
-    if p[2] <= 0:
-        raise _mirrored(L, p)
-    return FkResult(p, R, step, residual)
-
-
-def _rotvec_matrix_single(x: float, y: float, z: float) -> np.ndarray:
-    """Rodrigues' formula for one rotation vector with scalar math (the per-tick path)."""
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:  # series: sin(t)/t = 1 - t^2/6 + t^4/120, (1 - cos t)/t^2 = 1/2 - t^2/24
-        s = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0
-        c = 0.5 - theta2 / 24.0
-    else:
-        theta = math.sqrt(theta2)
-        s = math.sin(theta) / theta
-        c = 2.0 * (math.sin(theta / 2) / theta) ** 2
-    return np.array(
-        [
-            [1 - c * (y * y + z * z), c * x * y - s * z, c * x * z + s * y],
-            [c * x * y + s * z, 1 - c * (x * x + z * z), c * y * z - s * x],
-            [c * x * z - s * y, c * y * z + s * x, 1 - c * (x * x + y * y)],
-        ]
-    )
-
-
 class PoseTracker:
     """Forward kinematics of a stream of length sets, each solve seeded by the last solution.
 
@@ -740,9 +688,10 @@ class PoseTracker:
     ----------
     geometry : PlatformGeometry
     implementation : str
-        ``'reference'`` (:func:`forward_kinematics`) or ``'compiled'``
-        (:func:`~smc_stewart.core.compiled.kinematics.solve_pose`, the same Newton-Raphson in
-        one kernel call, equal to round-off).
+        ``'reference'`` (:func:`forward_kinematics`, the readable path, a batch of one) or
+        ``'compiled'`` (:func:`~smc_stewart.core.compiled.kinematics.solve_pose`, the same
+        Newton-Raphson in one kernel call, equal to round-off: the per-tick path of the
+        graph, ``core.implementation``).
     tol_m, max_iterations
         As :func:`forward_kinematics`.
 

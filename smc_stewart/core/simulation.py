@@ -23,6 +23,7 @@ import numpy as np
 
 from smc_stewart.core.dual_stage import PiezoController, make_limb_controller
 from smc_stewart.core.dual_stage_limb import DualStageLimbPlant, make_limb_plant
+from smc_stewart.core.limb_config import LimbControlConfig
 from smc_stewart.core.params import require_float, require_int
 from smc_stewart.core.plant_loop import PlantLoop
 from smc_stewart.core.trajectory import SigmoidProfile
@@ -230,8 +231,6 @@ def simulate_limb(
     period_s = 1.0 / require_float(params, 'rate_hz', min_value=0.0, min_inclusive=False)
     plant = make_limb_plant(params if plant_params is None else plant_params, n, period_s, seed)
     if mode == 'piezo':
-        from smc_stewart.core.dual_stage import LimbControlConfig
-
         controller = PiezoController(LimbControlConfig.from_params(params), n, period_s)
     else:
         controller = make_limb_controller(params, n, period_s, mode)

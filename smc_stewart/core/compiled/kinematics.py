@@ -1,7 +1,7 @@
 """Compiled per-tick kinematics: forward kinematics of one length set and the planner's sample.
 
-- :func:`forward_kinematics_one`: the single-length-set path of
-  :func:`~smc_stewart.core.kinematics.forward_kinematics` (``_forward_single``): the same
+- :func:`forward_kinematics_one`: :func:`~smc_stewart.core.kinematics.forward_kinematics`
+  for one length set: the same
   Newton-Raphson on eq. (6.10) with the analytic Jacobian, ``p += dx[:3]``,
   ``R = exp([dx[3:]]x) R``, the same tolerance, iteration count, result
   (:class:`~smc_stewart.core.kinematics.FkResult`) and errors with the same messages. The
@@ -119,7 +119,7 @@ _OUT_LEN = 36
 
 @kernel
 def _rotvec_matrix(x, y, z, two, out):
-    """kinematics._rotvec_matrix_single: Rodrigues' formula for one rotation vector.
+    """rotations.rotvec_to_matrix: Rodrigues' formula for one rotation vector.
 
     ``two`` is 2.0, passed at run time (see :data:`POWER_TWO`).
     """
@@ -184,7 +184,7 @@ def _lu_solve(A, b, x):
 
 @kernel
 def _fk(a, b, L, p, R, tol, max_iterations, two):
-    """Newton-Raphson of kinematics._forward_single on ``p``, ``R`` in place.
+    """Newton-Raphson of kinematics.forward_kinematics on ``p``, ``R`` in place.
 
     ``two`` is :data:`POWER_TWO`. Returns ``(status, iterations, residual)``.
     """

@@ -1,4 +1,4 @@
-"""Compiled :class:`~smc_stewart.core.dual_stage.DualStageController`: one kernel call a tick.
+"""Compiled :class:`~smc_stewart.core.dual_stage.LimbController`: one kernel call a tick.
 
 :class:`CompiledLimbController` has the reference controller's API (``reset``, ``step``,
 ``diagnostics``, the attributes) for every mode of :data:`~smc_stewart.core.dual_stage.MODES`
@@ -192,7 +192,7 @@ _FO_DELTA = 6  # scratch: the increment du_h (V)
 _FO_DOB_ROWS = 7  # start of the observer's rows
 _FO_ROWS = _FO_DOB_ROWS + _DOB_ROWS
 
-# DualStageController (dual_stage.py) itself.
+# The limb controller (dual_stage.py LimbController) itself.
 _CTL_PERIOD = 0  # Ts (s)
 _CTL_CENTRE = 1  # centre_m (m)
 _CTL_RECENTRE_TICKS = 2  # re-centring length (ticks), 0 outside the dual stage
@@ -596,7 +596,7 @@ def _quintic(tau):
 
 @kernel
 def recentring_profile(p, st):
-    """:meth:`DualStageController._recentring_centre`'s quintic for this tick, the same for
+    """:meth:`PiezoCentre.macro_target`'s quintic for this tick, the same for
     every channel: ``(recentring, s, s' / duration)``; the centre is ``start + s span``."""
     ticks = st[_S_CTL + _CTL_TICKS, 0]
     length = p[_P_CTL + _CTL_RECENTRE_TICKS]
@@ -608,7 +608,7 @@ def recentring_profile(p, st):
 
 @kernel
 def micro_feedforward(p, st, i, r, rd, qm, current):
-    """:meth:`DualStageController._micro_feedforward` for channel ``i``: ``k_N z_ff / T_N``
+    """The piezo feed-forward (micro_stage.py) for channel ``i``: ``k_N z_ff / T_N``
     (5.5) with ``z_ff = r - q_1`` when the voltage acts, ``(d + 1) T_s`` ahead: from the
     alpha-beta tracker of the measured ``r - q_1``, or ``r + lead rd`` minus the macro
     observer's prediction (4.2) through the currents in flight."""
@@ -627,7 +627,7 @@ def micro_feedforward(p, st, i, r, rd, qm, current):
 
 @kernel
 def delay_line_push(st, line, d, i, command):
-    """``_DelayLine.push`` for channel ``i``: rows ``line .. line + d`` newest first."""
+    """``CommandDelay.push`` for channel ``i``: rows ``line .. line + d`` newest first."""
     for j in range(d, 0, -1):
         st[line + j, i] = st[line + j - 1, i]
     st[line, i] = command
@@ -635,7 +635,7 @@ def delay_line_push(st, line, d, i, command):
 
 @kernel
 def limb_channel(p, st, i, recentring, s, ds_per_s, r, rd, qm, tip):
-    """:meth:`DualStageController.step` for channel ``i``: ``(current, voltage)`` (A, V).
+    """:meth:`LimbController.step` for channel ``i``: ``(current, voltage)`` (A, V).
 
     The macro observer's one-step prediction (4.2) and the nut estimate between counts, the
     rates, ``z = tip - q_1``, the macro target (re-centring quintic, thesis Sec. 5.4), the
@@ -720,7 +720,7 @@ def limb_channel(p, st, i, recentring, s, ds_per_s, r, rd, qm, tip):
 
 @kernel
 def limb_tick_end(p, st):
-    """The end of :meth:`DualStageController.step` after every channel: the force observer
+    """The end of :meth:`LimbController.step` after every channel: the force observer
     (diagnostics only: no command depends on it) and the tick count."""
     force_observer_update(p, _P_FORCE, st, _S_FORCE, _S_CTL + _CTL_LAST_Z, _S_CTL + _CTL_APPLIED_V)
     st[_S_CTL + _CTL_TICKS, 0] += 1.0
@@ -966,7 +966,7 @@ def _pid_reset(st: np.ndarray, base: int, integral) -> None:
 
 
 class CompiledLimbController:
-    """:class:`~smc_stewart.core.dual_stage.DualStageController`, one kernel call a tick.
+    """:class:`~smc_stewart.core.dual_stage.LimbController` (every mode), one kernel call a tick.
 
     Same parameters, attributes, methods and results (to round-off, see the module
     docstring) as the reference, for every mode. Built by
@@ -1089,7 +1089,7 @@ class CompiledLimbController:
         macro_position_m: np.ndarray | float = 0.0,
         tip_position_m: np.ndarray | float | None = None,
     ) -> None:
-        """Forget all history, restarting bumpless: :meth:`DualStageController.reset`.
+        """Forget all history, restarting bumpless: :meth:`LimbController.reset`.
 
         The state the reference's ``reset`` builds, with the same expressions (numpy).
         """
@@ -1156,7 +1156,7 @@ class CompiledLimbController:
         macro_position_m: np.ndarray,
         tip_position_m: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """One control tick: :meth:`DualStageController.step`.
+        """One control tick: :meth:`LimbController.step`.
 
         Parameters
         ----------
@@ -1228,7 +1228,7 @@ class CompiledLimbController:
         )
 
     def diagnostics(self) -> dict[str, Any]:
-        """Plain-python snapshot: :meth:`DualStageController.diagnostics` (same keys, values)."""
+        """Plain-python snapshot: :meth:`LimbController.diagnostics` (same keys, values)."""
         cfg = self.cfg
         st = self._st
         stroke = cfg.piezo.transducer_n_per_v * cfg.voltage_max_v / cfg.piezo.stiffness_n_per_m
