@@ -14,7 +14,7 @@ DEMO_OUT ?= demo_out
 export AMENT_PREFIX_PATH ?= $(abspath $(VENV))
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: all install demo test lint clean
+.PHONY: all install demo test perf-check lint clean
 
 all: test
 
@@ -36,9 +36,14 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# The measurement tools of tools/perf/ (C probes, shell floor; they need a C compiler): opt-in,
+# deselected from `make test` unless -m names them (test/conftest.py).
+perf-check: $(STAMP)
+	$(BIN)/python -m pytest -m perf
+
 lint: $(STAMP)
-	$(BIN)/ruff check smc_stewart test scripts launch
-	$(BIN)/ruff format --check smc_stewart test scripts launch
+	$(BIN)/ruff check smc_stewart test scripts tools launch
+	$(BIN)/ruff format --check smc_stewart test scripts tools launch
 
 clean:
 	rm -rf build install log .pytest_cache .ruff_cache *.egg-info

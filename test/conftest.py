@@ -51,6 +51,17 @@ def pytest_report_header(config):
     return None
 
 
+def pytest_collection_modifyitems(config, items):
+    """The measurement tools' tests (marker ``perf``) run only when ``-m`` names them, so any
+    other selection (the default run, ``-m "not slow"``) leaves them out."""
+    if 'perf' in (config.getoption('markexpr') or ''):
+        return
+    perf = [item for item in items if item.get_closest_marker('perf')]
+    if perf:
+        config.hook.pytest_deselected(items=perf)
+        items[:] = [item for item in items if not item.get_closest_marker('perf')]
+
+
 @pytest.fixture(scope='session')
 def ros_domain() -> int:
     assert _LEASE is not None

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smc_stewart.benchmarks import rate
 from smc_stewart.benchmarks.tracking import LIMB_CONTROLLERS, piezo_rows, platform_rows
 from smc_stewart.core.params import load_params
 
@@ -93,18 +94,48 @@ def test_bench_rate_refuses_a_rate_the_gains_are_not_designed_for(ros_processes,
 
 CONTRACT_KEYS = ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',
                  'command_latency_p50_us', 'command_latency_p99_us')  # fmt: skip
+COUNT_KEYS = ('ticks', 'expected_ticks', 'missed_ticks', 'on_time_ticks', 'late_ticks',
+              'held_ticks', 'holds', 're_enables_before_window', 'cores')  # fmt: skip
+FIGURE_KEYS = ('rate_hz', 'duration_s', 'window_s', 'on_time_ratio', 'held_ratio',
+               'period_jitter_p99_us', 'command_latency_p50_us', 'command_latency_p99_us',
+               'host_steal_s')  # fmt: skip
 SEPARATE_PROCESSES = {'bridge', 'trajectory'} | {f'limb_controller_{i}' for i in range(1, 7)}
 
 
-def _check_rate_result(result: dict, processes: set[str], rate_hz: float = 1000.0) -> None:
-    for key in CONTRACT_KEYS:
+def _check_rate_result(
+    result: dict, processes: set[str], rate_hz: float = 1000.0, duration_s: float = 1.0
+) -> None:
+    """What bench rate reports adds up, on a machine of any speed: the figures are counts of
+    the bridge's periods (each a tick on time, a tick late or a missed one) and ratios of
+    those counts, never a judgement of the speed."""
+    for key in CONTRACT_KEYS + COUNT_KEYS + FIGURE_KEYS:
         assert key in result, key
+    for key in COUNT_KEYS:
+        assert isinstance(result[key], int), key
+    for key in FIGURE_KEYS:
+        assert isinstance(result[key], float), key
     assert result['rate_hz'] == rate_hz
-    assert result['ticks'] > 0
-    assert 0.0 <= result['on_time_ratio'] <= 1.0
-    assert 0.0 <= result['held_ratio'] <= 1.0
-    assert isinstance(result['rate_holds'], bool)
+    # The window: the monitor spins for the duration asked, then takes the bridge's next
+    # report; window_s is the time between the two reports by the bridge's clock.
+    assert result['duration_s'] >= duration_s
+    assert result['window_s'] > 0.0
+    assert result['expected_ticks'] == round(result['window_s'] * rate_hz)
+    ticks, missed = result['ticks'], result['missed_ticks']
+    assert ticks > 0 and missed >= 0
+    assert result['on_time_ticks'] + result['late_ticks'] == ticks  # every tick judged
+    # Every period of the window is a tick or a missed one (counted on the timer's grid),
+    # however many the machine missed: their sum is the window at the rate, within a period.
+    periods = ticks + missed
+    assert abs(periods - result['expected_ticks']) <= 1, (periods, result)
+    assert result['on_time_ratio'] == result['on_time_ticks'] / periods  # missed: not on time
+    assert 0 <= result['held_ticks'] <= ticks
+    assert result['held_ratio'] == result['held_ticks'] / ticks
+    assert result['rate_holds'] is rate.holds(result)
+    # Units: microsecond percentiles of the window's samples, p50 never above p99.
+    assert result['period_jitter_p99_us'] >= 0.0
+    assert 0.0 < result['command_latency_p50_us'] <= result['command_latency_p99_us']
     assert set(result['cpu_share']) == processes
+    assert all(share >= 0.0 for share in result['cpu_share'].values())
     assert 0.0 <= result['host_steal_s'] < result['cores'] * result['duration_s']
 
 
@@ -120,13 +151,19 @@ def test_bench_rate_reports_the_contract_keys_and_what_the_recorder_kept(ros_pro
     )  # fmt: skip
     assert proc.wait(300) == 0, proc.describe()
     result = json.loads(proc.stdout())
-    _check_rate_result(result, {'graph', 'recorder'})
+    _check_rate_result(result, {'graph', 'recorder'}, duration_s=3.0)
     assert result['composed'] is True and result['intra_process'] is True
     recorder = result['recorder']
+    topics = recorder['topics']
     for topic in ('/limbs/state', '/limbs/reference', '/platform/pose', '/limb_1/command'):
-        counts = recorder['topics'][topic]
-        assert counts['messages'] > 500, topic  # every tick of the recording, 1 kHz
-        assert counts['expected'] == counts['messages'] + counts['dropped']
+        counts = topics[topic]
+        assert counts['messages'] > 0, topic
+        # A lost message is a gap in the publisher's sequence numbers, counted once.
+        assert counts['expected'] == counts['messages'] + counts['dropped'], topic
+    # The recording spans the window: one /limbs/state per tick was published within it.
+    assert topics['/limbs/state']['expected'] >= result['ticks']
+    for key in ('messages', 'expected', 'dropped'):
+        assert recorder[key] == sum(counts[key] for counts in topics.values()), key
 
 
 @pytest.mark.ros
@@ -140,7 +177,7 @@ def test_bench_rate_runs_separate_processes_too(ros_processes, tmp_path):
     )  # fmt: skip
     assert proc.wait(300) == 0, proc.describe()
     result = json.loads(proc.stdout())
-    _check_rate_result(result, SEPARATE_PROCESSES, rate_hz=500.0)
+    _check_rate_result(result, SEPARATE_PROCESSES, rate_hz=500.0, duration_s=2.0)
     assert result['composed'] is False and result['intra_process'] is False
 
 

@@ -10,6 +10,8 @@ from ros_harness import wait_for
 
 pytestmark = pytest.mark.ros
 
+STALE_LIMIT_PERIODS = 20  # config/bridge.yaml watchdog.stale_limit_periods
+
 
 @pytest.fixture
 def bridge():
@@ -60,30 +62,55 @@ def test_the_true_pose_is_solved_and_published_only_while_someone_subscribes(bri
     reader.destroy_node()
 
 
-def test_an_operator_hold_is_latched_until_enable(bridge):
+def test_the_hold_and_enable_services_answer_with_the_watchdogs_state(bridge):
+    """``/bridge/hold`` and ``/bridge/enable`` called as an operator does, over the services;
+    the latch itself is the plant loop's (test_plant_loop.py)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    from smc_stewart.core.watchdog import WatchdogState
+    from smc_stewart.nodes import messages as m
 
-    node = bridge
-    loop = node._loop
-    for _ in range(3):  # three ticks, every limb answering each sample
-        loop.advance()
-        loop.sample(loop.tick * 1_000_000)
-        loop.apply()
-        for index in range(loop.n_limbs):
-            assert loop.command(index, loop.tick * 1_000_000, 0.01, 10.0) == loop.tick
-    loop.advance()
-    loop.sample(loop.tick * 1_000_000)
-    loop.apply()
-    assert node._watchdog.state == WatchdogState.RUNNING
-    response = node._on_hold(Trigger.Request(), Trigger.Response())
-    assert response.success and response.message == 'holding: operator'
-    assert node._watchdog.state == WatchdogState.HOLDING and node._watchdog.reason == 'operator'
-    assert np.all(node._backend.applied_current_a == 0.0)  # held at once, not at the next tick
-    again = node._on_hold(Trigger.Request(), Trigger.Response())
-    assert again.message == 'already holding (operator)'
-    for index in range(loop.n_limbs):
-        loop.command(index, loop.tick * 1_000_000, 0.01, 10.0)
-    enabled = node._on_enable(Trigger.Request(), Trigger.Response())
-    assert enabled.success and node._watchdog.state == WatchdogState.RUNNING
+    operator = rclpy.create_node('operator')
+    reports: list[dict[str, str]] = []
+    operator.create_subscription(
+        DiagnosticArray,
+        m.DIAGNOSTICS,
+        lambda msg: reports.extend(
+            {kv.key: kv.value for kv in s.values} for s in msg.status if s.name == 'bridge'
+        ),
+        10,
+    )
+    executor = SingleThreadedExecutor()
+    executor.add_node(bridge)
+    executor.add_node(operator)
+
+    def call(service: str) -> Trigger.Response:
+        client = operator.create_client(Trigger, service)
+        assert client.wait_for_service(timeout_sec=10.0), service
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done(), service
+        return future.result()
+
+    try:
+        held = call(m.HOLD_SERVICE)
+        assert held.success and held.message == 'holding: operator'
+        again = call(m.HOLD_SERVICE)
+        assert again.success and again.message == 'already holding (operator)'
+        # No controller runs here: once the bridge has ticked past the watchdog's limit (a
+        # limb never heard from is stale from then on), enable is refused: the hold stays.
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not (
+            reports and int(float(reports[-1]['tick'])) > 2 * STALE_LIMIT_PERIODS
+        ):
+            executor.spin_once(timeout_sec=0.1)
+        assert reports and reports[-1]['state'] == 'holding', reports[-1:]
+        refused = call(m.ENABLE_SERVICE)
+        assert not refused.success
+        assert refused.message == 'cannot enable: no fresh command from limb(s) [1, 2, 3, 4, 5, 6]'
+    finally:
+        executor.remove_node(bridge)
+        executor.shutdown()
+        operator.destroy_node()

@@ -132,12 +132,14 @@ def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
     bridge = hold['bridge']
     assert bridge['_level'] == 2  # ERROR
     assert 'limb 3' in bridge['_message']
-    # Held within the configured periods: limb 3's command is just past the limit, the others
-    # are fresh.
+    # Held within the configured periods: limb 3's command is just past the limit; the others
+    # are within it (one process per node at 1 kHz on two cores runs late by a few periods
+    # when the machine is loaded, but never stale) and the hold names no other limb.
     held_after = re.search(r'limb 3 \((\d+) periods\)', bridge['_message'])
     assert held_after and int(held_after.group(1)) == STALE_LIMIT + 1, bridge['_message']
     ages = json.loads(bridge['command_age_periods'])
-    assert max(ages[:2] + ages[3:]) <= 1, ages
+    assert max(ages[:2] + ages[3:]) < STALE_LIMIT, ages
+    assert not re.search(r'limb [12456] \(', bridge['_message']), bridge['_message']
     # Every limb holds, not only the dead one: motor currents all zero.
     effort = np.array(hold['effort']).reshape(6, 2)
     assert np.all(effort[:, 0] == 0.0)

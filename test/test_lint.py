@@ -6,7 +6,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = [
-    p for p in ('smc_stewart', 'test', 'scripts', 'launch', 'setup.py') if (ROOT / p).exists()
+    p
+    for p in ('smc_stewart', 'test', 'scripts', 'tools', 'launch', 'setup.py')
+    if (ROOT / p).exists()
 ]
 
 

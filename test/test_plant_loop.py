@@ -142,3 +142,30 @@ def test_a_back_end_fault_holds_with_its_reason(loop):
     loop.backend.fault = 'drive 3: EMCY 0x2310 (over-current)'
     transition = _tick(loop)
     assert transition.after == WatchdogState.HOLDING and 'EMCY' in transition.reason
+
+
+def test_an_operator_hold_acts_at_once_and_is_latched_until_enable(loop):
+    """``/bridge/hold``: the loop holds for the reason ``operator`` at once, fresh commands do
+    not resume it, a second hold changes nothing, and an explicit enable (every limb fresh)
+    does."""
+    for _ in range(3):  # every limb answering each sample: running
+        _tick(loop)
+        _answer_all(loop, current=0.01)
+    _tick(loop)
+    assert loop.watchdog.state == WatchdogState.RUNNING
+    transition = loop.hold_for('operator')
+    assert (transition.before, transition.after) == (WatchdogState.RUNNING, WatchdogState.HOLDING)
+    assert loop.backend.calls[-1] == 'hold'  # at once, not at the next tick
+    np.testing.assert_array_equal(loop.backend.applied_current_a, np.zeros(N))
+    for _ in range(3):
+        _answer_all(loop)
+        _tick(loop)
+    assert loop.watchdog.state == WatchdogState.HOLDING and loop.watchdog.reason == 'operator'
+    assert loop.backend.calls[-1] == 'hold'
+    assert loop.hold_for('operator') is None  # already holding: no new transition
+    assert loop.watchdog.hold_count == 1
+    _answer_all(loop)
+    assert loop.enable() == (True, 'enabled')
+    _tick(loop)
+    assert loop.watchdog.state == WatchdogState.RUNNING
+    assert loop.backend.calls[-1] == 'apply'

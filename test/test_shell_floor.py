@@ -1,4 +1,4 @@
-"""scripts/shell_floor/sitecustomize.py: the core replaced by its first result, and nothing
+"""tools/perf/shell_floor/sitecustomize.py: the core replaced by its first result, and nothing
 else (a measurement tool for the shell-floor table of docs/performance_history.md, not part
 of the package)."""
 
@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-FLOOR = Path(__file__).resolve().parents[1] / 'scripts' / 'shell_floor'
+FLOOR = Path(__file__).resolve().parents[1] / 'tools' / 'perf' / 'shell_floor'
+
+pytestmark = pytest.mark.perf  # a measurement tool: opt-in (make perf-check)
 
 PROBE = r"""
 import json

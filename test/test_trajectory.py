@@ -175,7 +175,16 @@ def test_replanning_mid_move_keeps_pose_velocity_and_acceleration_continuous(pro
     )
     assert second.within_limits
     assert _within_limits(second.sample(np.linspace(0, second.duration_s, 3001)), slack=1e-3)
-    assert second._excess(0.98 * second.duration_s, LIMITS) > 1  # and no longer than needed
+    # And no longer than needed: the same move (same start state) 2 % faster breaks a limit.
+    faster = PoseTrajectory(
+        second.start,
+        second.goal,
+        0.98 * second.duration_s,
+        second.profile,
+        before.twist,
+        np.concatenate([before.linear_acceleration_m_s2, before.angular_acceleration_rad_s2]),
+    )
+    assert not _within_limits(faster.sample(np.linspace(0, faster.duration_s, 3001)), slack=0.0)
     end = second.sample(second.duration_s)
     np.testing.assert_allclose(end.position_m, second.goal.position_m, atol=1e-15)
     np.testing.assert_allclose(end.twist, 0.0, atol=1e-15)

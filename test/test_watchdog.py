@@ -78,6 +78,20 @@ def test_period_monitor_counts_missed_ticks_and_jitter():
     assert summary['ticks'] == 101
 
 
+def test_period_monitor_counts_missed_ticks_from_the_timer_grid():
+    """Given the timer's next call, every period is a tick or a missed one, exactly: a tick
+    late by 0.6 periods misses nothing, one late by 1.2 made the timer skip one grid point
+    (the gaps alone would count one missed tick for each)."""
+    mon = PeriodMonitor(0.001)
+    # (tick time, the timer's next call after it), in ms of the timer's grid.
+    ticks = [(0.0, 1), (1.0, 2), (2.0, 3), (3.6, 4), (4.0, 5), (6.2, 7), (7.0, 8)]
+    for now_ms, next_call_ms in ticks:
+        mon.tick(now_ms * 1e-3, next_call_ms * 1_000_000)
+    summary = mon.summary()
+    assert summary['ticks'] == 7 and summary['missed_ticks'] == 1
+    assert summary['ticks'] + summary['missed_ticks'] == 8  # grid points 0 .. 7
+
+
 def test_sample_window_keeps_only_the_newest():
     w = SampleWindow(4)
     for v in range(10):

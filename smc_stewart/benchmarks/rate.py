@@ -10,7 +10,11 @@ window, and the CPU time of every process from ``/proc``.
 
 ``on_time_ratio`` is the share of the window's *periods* whose tick had every command of the
 previous sample: a period the bridge's timer skipped (``missed_ticks``) counts as not on time,
-so a loop that keeps its commands in time only by ticking less often does not pass.
+so a loop that keeps its commands in time only by ticking less often does not pass. The
+window's length (``window_s``) is the bridge's own clock between the two reports, and the
+bridge counts missed periods on its timer's grid, so ``ticks + missed_ticks`` is
+``expected_ticks`` within one period however loaded the machine (``duration_s``, the
+monitor's wall time, adds the reports' delivery).
 
 ``record``: ``smc-stewart record`` records every topic in a process of its own during the run;
 the result then says how many messages the bag holds per topic and how many the publishers'
@@ -29,6 +33,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import yaml
+
+from smc_stewart.interfaces import NS_PER_S
 
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
 MAX_RE_ENABLES = 3  # attempts to leave a start-up safe hold before the window
@@ -106,6 +112,8 @@ def window_counts(start: dict[str, str], end: dict[str, str]) -> dict:
     periods = on_time + late + missed
     return {
         'ticks': on_time + late,
+        'on_time': on_time,
+        'late': late,
         'missed': missed,
         'periods': periods,
         'on_time_ratio': on_time / periods if periods else 0.0,
@@ -139,6 +147,8 @@ class GraphMonitor:
             if status.name == 'bridge':
                 self.bridge = {kv.key: kv.value for kv in status.values}
                 self.bridge['_received'] = str(time.monotonic())
+                stamp = msg.header.stamp  # the bridge's clock as it read its counters
+                self.bridge['_stamp_ns'] = str(stamp.sec * NS_PER_S + stamp.nanosec)
             elif status.name.startswith('limb_controller'):
                 self.limbs[status.name] = {kv.key: kv.value for kv in status.values}
 
@@ -208,7 +218,7 @@ def run_rate_benchmark(
     """Run the graph in real time at ``rate_hz`` for ``duration_s``; the figures as a dict.
 
     ``specs`` (default :func:`smc_stewart.launcher.graph_specs`, same arguments) makes the
-    processes, e.g. with some replaced (``scripts/bench_rate_c_probes.py``).
+    processes, e.g. with some replaced (``tools/perf/bench_rate_c_probes.py``).
     ``intra_process`` (composed): on, off, or None (the default, on).
     """
     from smc_stewart.launcher import GraphProcesses, graph_specs, recorder_spec
@@ -261,15 +271,24 @@ def run_rate_benchmark(
 
     window = window_counts(start, end)
     ticks, missed = window['ticks'], window['missed']
+    # The window by the bridge's clock: from the report whose counters start it to the one
+    # whose counters end it (the monitor's wall time adds the reports' delivery to it).
+    window_s = (int(end['_stamp_ns']) - int(start['_stamp_ns'])) * 1e-9
     count = _count
     result = {
         'rate_hz': float(rate_hz),
         'composed': composed,
         'intra_process': (intra_process is not False) if composed else False,
         'duration_s': wall,
+        'window_s': window_s,
         'ticks': ticks,
-        'expected_ticks': int(round(wall * rate_hz)),
+        # The window's periods at the rate: ticks + missed_ticks, within one period.
+        'expected_ticks': int(round(window_s * rate_hz)),
         'on_time_ratio': window['on_time_ratio'],
+        # The window's ticks judged on time and late (they sum to ticks); with missed_ticks,
+        # every period of the window (on_time_ratio = on_time_ticks over all three).
+        'on_time_ticks': window['on_time'],
+        'late_ticks': window['late'],
         'period_jitter_p99_us': float(end.get('period_jitter_p99_us', 'nan')),
         'command_latency_p50_us': float(end.get('command_latency_p50_us', 'nan')),
         'command_latency_p99_us': float(end.get('command_latency_p99_us', 'nan')),
@@ -279,6 +298,7 @@ def run_rate_benchmark(
         # applied): an overloaded graph trips the watchdog, and a held controller mostly
         # echoes the hold, so on_time_ratio then times the messaging, not the laws.
         'held_ratio': window['held'] / ticks if ticks else 0.0,
+        'held_ticks': window['held'],
         'state_at_end': end.get('state', ''),
         're_enables_before_window': re_enables,
         'cpu_share': {name: (cpu1[name] - cpu0[name]) / wall for name in cpu1},

@@ -102,8 +102,12 @@ class SampleWindow:
 class PeriodMonitor:
     """Tick periods of a loop against its nominal period.
 
-    A tick later than 1.5 nominal periods after the previous one counts as
-    ``missed = round(gap / period) - 1`` missed ticks.
+    Missed ticks: given the loop timer's next call at every tick (``next_call_ns``, a point
+    of the timer's grid, which a timer skipping the periods it was late for keeps), the grid
+    periods skipped since the previous tick, exactly, so ticks plus missed ticks are the
+    periods elapsed; without it, a tick later than 1.5 nominal periods after the previous
+    one counts as ``missed = round(gap / period) - 1`` (an estimate: a tick late by half a
+    period or more moves it by one).
     """
 
     def __init__(self, period_s: float, size: int = 4096) -> None:
@@ -115,15 +119,23 @@ class PeriodMonitor:
         self.jitter_s = SampleWindow(size, resolution=1e-6, limit=JITTER_LIMIT_S)
         self.missed_ticks = 0
         self._last_s: float | None = None
+        self._last_next_call_ns: int | None = None
 
-    def tick(self, now_s: float) -> None:
+    def tick(self, now_s: float, next_call_ns: int | None = None) -> None:
+        """A tick at ``now_s`` (monotonic s); ``next_call_ns``: the loop timer's next call
+        after it (same clock, ns), when the loop runs on a timer (class docstring)."""
         if self._last_s is not None:
             gap = now_s - self._last_s
             self.periods_s.add(gap)
             self.jitter_s.add(abs(gap - self.period_s))
-            if gap > 1.5 * self.period_s:
+            last_next = self._last_next_call_ns
+            if next_call_ns is not None and last_next is not None:
+                grid_periods = round((next_call_ns - last_next) * 1e-9 / self.period_s)
+                self.missed_ticks += max(grid_periods - 1, 0)
+            elif gap > 1.5 * self.period_s:
                 self.missed_ticks += int(round(gap / self.period_s)) - 1
         self._last_s = now_s
+        self._last_next_call_ns = next_call_ns
 
     def summary(self) -> dict[str, float]:
         periods = self.periods_s

@@ -52,6 +52,7 @@ from smc_stewart.core.params import (
 )
 from smc_stewart.core.plant_loop import PlantLoop, Transition
 from smc_stewart.core.watchdog import WatchdogState
+from smc_stewart.interfaces import NS_PER_S
 from smc_stewart.nodes import intra_process
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import (
@@ -66,7 +67,6 @@ from smc_stewart.nodes.tick_executor import set_loop_timer, set_polled, take_pen
 
 DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
 OPERATOR_HOLD_REASON = 'operator'  # /bridge/hold: the reason of the latched hold
-NS_PER_S = 1_000_000_000
 
 
 class BridgeSettings:
@@ -185,11 +185,14 @@ class BridgeNode(GraphNode):
         self._enabled_state: bool | None = None
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._loop_timer = None  # real time: the tick's timer, whose grid counts the periods
         if self._lockstep:
             # Poll for the lockstep deadlines; the tick itself is driven by command arrival.
             self.create_timer(min(s.timeout_s / 5, 0.02), self._lockstep_poll, clock=steady)
         else:
-            set_loop_timer(self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady))
+            self._loop_timer = set_loop_timer(
+                self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady)
+            )
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         if s.markers_period_s > 0:
             self.create_timer(s.markers_period_s, self._publish_markers, clock=steady)
@@ -242,7 +245,7 @@ class BridgeNode(GraphNode):
         now = time.monotonic()
         sent_ns = time.time_ns()
         missed_before = self._period.missed_ticks
-        self._period.tick(now)
+        self._period.tick(now, self._next_call_ns())
         if self._poll_commands:
             for sub in self._command_subs:
                 take_pending(sub)  # every command that arrived since the last tick
@@ -264,6 +267,16 @@ class BridgeNode(GraphNode):
         self._publish_state(stamp_ns, macro, tip)
         self._update_pose(stamp_ns, tip)
         self._last_state_mono = now
+
+    def _next_call_ns(self) -> int | None:
+        """The loop timer's next call (steady clock, ns; None in lockstep): a point of its grid,
+        which it keeps when it skips the periods it was too late for, so the periods a tick
+        missed are counted from the grid (:class:`PeriodMonitor`), not guessed from the gap."""
+        timer = self._loop_timer
+        if timer is None:
+            return None
+        until_ns = timer.time_until_next_call()
+        return None if until_ns is None else time.monotonic_ns() + until_ns
 
     def _publish_state(self, stamp_ns: int, macro: np.ndarray, tip: np.ndarray) -> None:
         if self._clock_pub is not None:

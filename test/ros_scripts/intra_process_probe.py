@@ -45,6 +45,7 @@ def main() -> int:
         assert intra_process.participant_profile() is not None
     import numpy as np
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -160,6 +161,9 @@ def main() -> int:
         'dispatched': manager.dispatched if manager else None,
         'recorded': None if recorder is None else recorder.received,
     }
+    if args.wait_outside:
+        # Reliable delivery to the outside subscriber completes before this writer goes away.
+        numbers.publisher.wait_for_all_acked(Duration(seconds=10))
     print(json.dumps(result), flush=True)
     for node in nodes:
         executor.remove_node(node)

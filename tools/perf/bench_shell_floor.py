@@ -1,15 +1,15 @@
 """What the rclpy shells cost with a free core: the real graph, its computation replaced.
 
-Usage: ``.venv/bin/python scripts/bench_shell_floor.py [--rate HZ] [--duration S]
+Usage: ``.venv/bin/python tools/perf/bench_shell_floor.py [--rate HZ] [--duration S]
 [--composed] [--lockstep] [--params FILE] [--pairs N]``.
 
 Runs ``smc-stewart bench rate`` (real time) or ``smc-stewart demo`` (``--lockstep``) ``N``
 times each way, alternating: the graph as it is ("core"), and the same graph with
-``scripts/shell_floor/sitecustomize.py`` in every process ("floor": the simulated limbs,
+``tools/perf/shell_floor/sitecustomize.py`` in every process ("floor": the simulated limbs,
 the kinematics, the planner and the laws return their first result; the executor, DDS, the
 CDR decode / encode and the nodes' own logic run as they are). The floor is what a compiled
 core inside the rclpy shells could at best reach; the C probes
-(``scripts/bench_rate_c_probes.py --all``) give the same with compiled shells. Prints one
+(``tools/perf/bench_rate_c_probes.py --all``) give the same with compiled shells. Prints one
 JSON object: each run's figures (``on_time_ratio``, ``ticks``, ``held_ratio``, CPU shares;
 lockstep: simulated s per wall s) and the medians per way.
 """

@@ -1,6 +1,6 @@
 """CPU per delivered message: rclpy's SingleThreadedExecutor and EventsExecutor against ours.
 
-Usage: ``.venv/bin/python scripts/bench_executor.py [--messages N]`` (set ``ROS_DOMAIN_ID``
+Usage: ``.venv/bin/python tools/perf/bench_executor.py [--messages N]`` (set ``ROS_DOMAIN_ID``
 to a free domain). One process, two nodes over DDS: a publisher, and a subscriber shaped
 like a limb controller (two subscriptions, a diagnostics timer, the parameter services every
 node has). Each round publishes one JointState and spins until it has been delivered;

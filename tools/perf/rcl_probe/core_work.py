@@ -15,10 +15,15 @@ e.g. ``config/presets/rate_2000hz.yaml``, whose gains the 2 kHz loop needs).
 ``SMC_PROBE_VECTORISED=1``: the first controller of a tick steps all six limbs' laws as one
 vectorised controller (n = 6) and the other five only publish: the laws as one process
 would run them.
+
+:func:`report` (called by the probe when it ends): the calls made and the state they left,
+as JSON. In lockstep the probe calls the bridge, the trajectory and the six controllers in
+that order every tick, so the same calls on a fresh :class:`Graph` in Python reproduce it.
 """
 
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -32,15 +37,18 @@ from smc_stewart.core.motion_planner import MotionPlanner
 from smc_stewart.core.params import load_params
 from smc_stewart.core.plant_loop import PlantLoop
 from smc_stewart.hardware.sim import SimBackend
+from smc_stewart.interfaces import N_LIMBS
 from smc_stewart.nodes import bridge as bridge_node
 from smc_stewart.nodes import limb_controller as controller_node
 from smc_stewart.nodes import trajectory as trajectory_node
 
-N_LIMBS = 6
 
+class Graph:
+    """The graph's per-tick computation in one object: :meth:`bridge`, :meth:`trajectory`,
+    :meth:`controller` (each counted in :attr:`calls`)."""
 
-class _Graph:
     def __init__(self, rate_hz: float) -> None:
+        self.calls = {'bridge': 0, 'trajectory': 0, 'controller': 0}
         files = [f for f in os.environ.get('SMC_PROBE_PARAMS', '').split(os.pathsep) if f]
 
         def params(defaults, node_name):
@@ -89,6 +97,7 @@ class _Graph:
             ]
 
     def bridge(self) -> None:
+        self.calls['bridge'] += 1
         loop = self.plant
         k = loop.advance()
         self.stamp_ns = k * self.period_ns
@@ -97,10 +106,12 @@ class _Graph:
         loop.measured_pose(self.tip)
 
     def trajectory(self) -> None:
+        self.calls['trajectory'] += 1
         self.reference = self.planner.step(self.stamp_ns / 1e9)[0]
 
     def controller(self, index: int) -> None:
         """Controller ``index``'s step: its limb's loop, or (vectorised) all six at the first."""
+        self.calls['controller'] += 1
         ref = self.reference
         backend = self.plant.backend
         if self.vectorised:
@@ -126,13 +137,32 @@ class _Graph:
         if command is not None:
             self.plant.command(index, command.stamp_ns, command.current_a, command.voltage_v)
 
+    def summary(self) -> dict:
+        """The calls made (the constructor's first bridge tick included), the plant's tick
+        and what acts now: the applied outputs (A, V) and the last sampled tip elongations
+        (m), each (6,)."""
+        backend = self.plant.backend
+        return {
+            'calls': dict(self.calls),
+            'plant_tick': self.plant.tick,
+            'vectorised': self.vectorised,
+            'applied_current_a': backend.applied_current_a.tolist(),
+            'applied_voltage_v': backend.applied_voltage_v.tolist(),
+            'tip_m': np.asarray(self.tip).tolist(),
+        }
 
-_graph: _Graph | None = None
+
+_graph: Graph | None = None
 
 
 def setup(rate_hz: float) -> None:
     global _graph
-    _graph = _Graph(rate_hz)
+    _graph = Graph(rate_hz)
+
+
+def report() -> str:
+    """``{"core": Graph.summary()}`` as one line of JSON."""
+    return json.dumps({'core': _graph.summary()})
 
 
 def bridge_tick() -> None:

@@ -1,6 +1,6 @@
 // Messaging probes: the per-tick DDS traffic of the graph's nodes in C against rcl, without
 // their computation, with CPU burnt in its place, or (composed-core) with the package's own
-// computation embedded (built and run by scripts/bench_rate_c_probes.py; measurement only,
+// computation embedded (built and run by tools/perf/bench_rate_c_probes.py; measurement only,
 // not part of the package). Every message is a pre-encoded CDR template (encoded by the package's
 // own layouts) whose header stamp is overwritten; QoS as the graph's CONTROL_QOS (reliable,
 // keep last 10, volatile).
@@ -13,8 +13,9 @@
 //   probe bridge RATE_HZ WARMUP_S WINDOW_S STATE.bin POSE.bin
 //       a timer publishing /limbs/state and /platform/pose every period; at each tick it takes
 //       the commands that arrived and counts the tick on time if all six answer the previous
-//       state, as the Python bridge does; after WARMUP_S it measures for WINDOW_S and prints
-//       the figures as one JSON object on stdout, then exits.
+//       state, as the Python bridge does; after WARMUP_S it measures for WINDOW_S (whole
+//       periods of its grid, each a tick or a missed one) and prints the figures as one JSON
+//       object on stdout, then exits.
 //
 // Lockstep (as the graph under use_sim_time; stamps are tick k times 1 ms):
 //   probe controller-lockstep LIMB COMMAND.bin
@@ -37,6 +38,8 @@
 //       (embedded Python) steps the simulated limbs and the forward kinematics where the
 //       bridge computes, the planner where the trajectory does, each limb's law where its
 //       controller does.
+//       At the end a second JSON line: core_work.report() (the calls made and the state they
+//       left, which a lockstep run makes reproducible in Python).
 //   probe composed-lockstep WARMUP_S WINDOW_S DIR [BRIDGE_US TRAJECTORY_US CONTROLLER_US]
 //   probe composed-core-lockstep WARMUP_S WINDOW_S DIR
 //       the same stepped in lockstep (as bridge-lockstep): after the bridge has published
@@ -239,6 +242,7 @@ static double work_us[3] = {0.0, 0.0, 0.0};
 #ifdef WITH_PYTHON
 // composed-core: core_work.py's bridge_tick(), trajectory_tick(), controller_tick(i) instead.
 static PyObject *py_tick[3] = {NULL, NULL, NULL}, *py_limb[N_LIMBS];
+static PyObject *py_report = NULL;  // core_work.report(): what the core computed, as JSON
 #endif
 static void work_of(int role, int limb) {
 #ifdef WITH_PYTHON
@@ -357,25 +361,34 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
   long cmd_tick[N_LIMBS];
   for (int i = 0; i < N_LIMBS; i++) cmd_tick[i] = -1;
   long tick = -1, on_time = 0, late = 0, missed = 0, n_periods = 0, n_latency = 0, window_ticks = 0;
-  int64_t t0 = now_ns(CLOCK_MONOTONIC), begin = t0 + (int64_t)(warmup_s * 1e9);
-  int64_t end = begin + (int64_t)(window_s * 1e9), next = t0 + period, last_wake = 0;
+  long matched = 0, unmatched = 0;  // the window's commands answering a kept tick, or none
+  // The window is whole periods of the timer's grid t0 + j * period: grid points j_begin (the
+  // first at or after the warm-up) to j_end - 1. Each is a tick or a missed (skipped) one, so
+  // ticks + missed_ticks == expected_ticks however late the ticks ran.
+  int64_t t0 = now_ns(CLOCK_MONOTONIC), next = t0 + period, last_wake = 0;
+  long j_begin = (long)ceil(warmup_s * 1e9 / period), expected = (long)(window_s * rate_hz);
+  long j_end = j_begin + expected;
   double cpu_begin = 0.0;
   int measuring = 0;
   while (!stop) {
     if (serve) serve(next);
-    long skipped = sleep_until(&next, period);
+    long j = (long)((next - t0) / period);  // the grid point this wake is for
+    long skipped = sleep_until(&next, period);  // grid points j + 1 .. j + skipped
     int64_t wake = now_ns(CLOCK_MONOTONIC);
-    if (!measuring && wake >= begin) {
+    if (j >= j_end) break;
+    if (!measuring && j >= j_begin) {
       measuring = 1;
       cpu_begin = now_ns(CLOCK_PROCESS_CPUTIME_ID) * 1e-9;
-    } else if (measuring && wake >= end) {
-      break;
     }
+    long first = j + 1 > j_begin ? j + 1 : j_begin;
+    long last = j + skipped < j_end ? j + skipped : j_end - 1;
+    if (last >= first) missed += last - first + 1;  // the skipped grid points in the window
     rmw_message_info_t info;
     for (int i = 0; i < N_LIMBS; i++) {
       while (rcl_take_serialized_message(&cmd[i], &in, &info, NULL) == RCL_RET_OK) {
         int64_t stamp = get_stamp(&in);
-        for (long k = tick; k > tick - RING && k >= 0; k--) {  // the tick it answers
+        long k = tick;
+        for (; k > tick - RING && k >= 0; k--) {  // the tick it answers
           if (stamp_of[k % RING] == stamp) {
             if (k > cmd_tick[i]) cmd_tick[i] = k;
             if (measuring && k == tick && info.received_timestamp > 0)
@@ -384,11 +397,13 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
             break;
           }
         }
+        if (measuring) {
+          if (k > tick - RING && k >= 0) matched++; else unmatched++;
+        }
       }
     }
     if (measuring) {
       window_ticks++;
-      missed += skipped;
       if (last_wake) periods_us[n_periods++ % n_max] = fabs((wake - last_wake) * 1e-3 - period * 1e-3);
       if (tick >= 0) {
         int all = 1;
@@ -413,10 +428,12 @@ static int bridge(double rate_hz, double warmup_s, double window_s, const char *
   double jitter_p99 = percentile(periods_us, np, 99);
   double lat50 = percentile(latency_us, nl, 50), lat99 = percentile(latency_us, nl, 99);
   printf("{\"rate_hz\": %.1f, \"window_s\": %.2f, \"ticks\": %ld, \"expected_ticks\": %ld, "
+         "\"on_time_ticks\": %ld, \"late_ticks\": %ld, \"commands_matched\": %ld, "
+         "\"commands_unmatched\": %ld, "
          "\"on_time_ratio\": %.4f, \"missed_ticks\": %ld, \"period_jitter_p99_us\": %.1f, "
          "\"command_latency_p50_us\": %.1f, \"command_latency_p99_us\": %.1f, "
          "\"bridge_cpu_share\": %.3f}\n",
-         rate_hz, window_s, window_ticks, (long)(window_s * rate_hz),
+         rate_hz, window_s, window_ticks, expected, on_time, late, matched, unmatched,
          (on_time + late) ? (double)on_time / (on_time + late) : 0.0, missed, jitter_p99,
          lat50, lat99, cpu / window_s);
   fflush(stdout);
@@ -615,6 +632,16 @@ static int composed(double rate_hz, double warmup_s, double window_s, const char
                                       serve_composed_lockstep)
                     : bridge(rate_hz, warmup_s, window_s, state_path, pose_path, serve_composed);
   report_cpu("probe composed (controller states)", c_states, "state");
+#ifdef WITH_PYTHON
+  if (py_report) {  // composed-core: a second JSON line, after the bridge's figures
+    PyObject *r = PyObject_CallObject(py_report, NULL);
+    const char *text = r ? PyUnicode_AsUTF8(r) : NULL;
+    if (!text) { PyErr_Print(); exit(1); }
+    printf("%s\n", text);
+    fflush(stdout);
+    Py_DECREF(r);
+  }
+#endif
   return rc;
 }
 
@@ -631,6 +658,7 @@ static void embed_core(double rate_hz) {
   for (int i = 0; i < 3; i++)
     if (!(py_tick[i] = PyObject_GetAttrString(mod, names[i]))) { PyErr_Print(); exit(1); }
   for (int i = 0; i < N_LIMBS; i++) py_limb[i] = Py_BuildValue("(i)", i);
+  if (!(py_report = PyObject_GetAttrString(mod, "report"))) { PyErr_Print(); exit(1); }
 }
 #else
 static void embed_core(double rate_hz) {

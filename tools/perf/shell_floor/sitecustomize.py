@@ -17,8 +17,8 @@ the CDR decode and encode, the bridge's command checks, watchdog and lockstep, t
 controllers' hold detection, the recorder. So ``smc-stewart bench rate`` and ``demo`` run
 under it measure what the rclpy shells cost with a free core (a compiled core's lower
 bound), to compare with the same runs on the real core and with the C probes'
-(``scripts/bench_rate_c_probes.py``). Tracking figures under it mean nothing.
-Run by ``scripts/bench_shell_floor.py``.
+(``tools/perf/bench_rate_c_probes.py``). Tracking figures under it mean nothing.
+Run by ``tools/perf/bench_shell_floor.py``.
 """
 
 import os

@@ -1,7 +1,7 @@
 """``bench rate`` with nodes replaced by a C program that does only their messaging: how much
 compiled shells would buy on this machine, and the floors of the design itself.
 
-Usage: ``.venv/bin/python scripts/bench_rate_c_probes.py [--rate HZ] [--duration S]
+Usage: ``.venv/bin/python tools/perf/bench_rate_c_probes.py [--rate HZ] [--duration S]
 [--all [--lockstep] [--composed [--core [--vectorised] [--params FILE]]]]
 [--bridge-work-us US] [--trajectory-work-us US] [--controller-work-us US]``.
 
@@ -21,13 +21,13 @@ never wait on it); the JSON gives simulated seconds per wall second at 1 kHz.
 ``--all --composed``: the eight nodes in one probe process and one thread (as
 ``smc_stewart.nodes.composed``), the trajectory and the controllers served between the
 bridge's ticks. ``--core``: the package's real per-tick computation
-(``scripts/rcl_probe/core_work.py`` in an embedded interpreter: the simulated limbs and the
+(``tools/perf/rcl_probe/core_work.py`` in an embedded interpreter: the simulated limbs and the
 forward kinematics in the bridge's place, the planner in the trajectory's, each limb's law
 in its controller's; ``--vectorised``: the six laws as one controller stepped by the first)
 instead of burnt CPU: compiled shells around the numpy core, measured. ``--params``: files
 for that computation (the 2 kHz loop needs ``config/presets/rate_2000hz.yaml``'s gains).
 
-``scripts/rcl_probe/probe.c`` is built with the system C compiler against the rcl headers and
+``tools/perf/rcl_probe/probe.c`` is built with the system C compiler against the rcl headers and
 libraries the ROS 2 wheels install into the venv (``include/``, ``lib/``; rclcpp is not on
 PyPI, rcl is); every message is a template encoded by the package's own layouts, with the
 stamp overwritten (a controller answers a state with a fixed command, 0 A and 38.2 V,
@@ -51,6 +51,7 @@ from pathlib import Path
 
 from smc_stewart import launcher
 from smc_stewart.benchmarks import rate
+from smc_stewart.interfaces import N_LIMBS
 from smc_stewart.nodes import messages as m
 
 HERE = Path(__file__).resolve().parent
@@ -84,11 +85,11 @@ def build(out_dir: Path) -> Path:
         [str(prefix / 'lib'), *map(str, vendored), os.environ.get('LD_LIBRARY_PATH', '')]
     )
     # Templates of the graph's per-tick messages, encoded by the package's own layouts.
-    for limb in range(1, m.N_LIMBS + 1):
+    for limb in range(1, N_LIMBS + 1):
         (out_dir / f'command_{limb}.bin').write_bytes(
             m.COMMAND_LAYOUTS[limb].encode(0, effort=[0.0, 38.2])
         )
-    six, twelve = [0.0] * m.N_LIMBS, [0.0] * (2 * m.N_LIMBS)
+    six, twelve = [0.0] * N_LIMBS, [0.0] * (2 * N_LIMBS)
     (out_dir / 'state.bin').write_bytes(m.STATE_LAYOUT.encode(0, position=twelve, effort=twelve))
     (out_dir / 'reference.bin').write_bytes(
         m.REFERENCE_LAYOUT.encode(0, position=six, velocity=six)
@@ -147,7 +148,7 @@ def run_all_probes(
             + [f'{work_us["bridge"]:g}'],
             'trajectory': ['trajectory', f'{rate_hz:g}', ref, pose, f'{work_us["trajectory"]:g}'],
         }
-    for limb in range(1, m.N_LIMBS + 1 if not composed else 1):
+    for limb in range(1, N_LIMBS + 1 if not composed else 1):
         argv[f'limb_controller_{limb}'] = [
             'controller-lockstep' if graph == 'lockstep' else 'controller', str(limb),
             str(work / f'command_{limb}.bin'), f'{work_us["controller"]:g}',
@@ -176,7 +177,9 @@ def run_all_probes(
     if not figures:
         tail = '\n'.join(log[-15:])
         raise RuntimeError(f'the probe bridge reported no figures; its log ends:\n{tail}')
-    result = json.loads(figures[0])
+    result = {}
+    for line in figures:  # the bridge's figures, then (composed-core) the core's report
+        result.update(json.loads(line))
     result['cpu_share'] = {
         name: round((cpu1[name] - cpu0[name]) / wall, 3) for name in cpu1 if name != 'bridge'
     }
@@ -263,7 +266,7 @@ def main() -> int:
     result = rate.run_rate_benchmark(args.rate, args.duration, False, [], work, specs=specs)
     result['probe_cpu_per_state'] = [
         line.strip()
-        for limb in range(1, m.N_LIMBS + 1)
+        for limb in range(1, N_LIMBS + 1)
         for line in (work / 'logs' / f'limb_controller_{limb}.log').read_text().splitlines()
         if 'per state' in line
     ]
