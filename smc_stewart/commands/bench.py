@@ -1,10 +1,13 @@
-"""The ``bench`` verb: ``bench rate`` (real-time loop), ``bench tracking`` (thesis table) and
-``bench soak`` (memory over a long real-time run)."""
+"""The ``bench`` verb: ``bench rate`` (real-time loop), ``bench tracking`` (thesis table),
+``bench soak`` (memory over a long real-time run), ``bench kinematics``, ``bench recorder``,
+``bench canopen`` (bus load), and ``bench report`` (all of them, docs/results.md and the
+README's headline table from their JSON)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import tempfile
 from pathlib import Path
@@ -89,6 +92,87 @@ def register(subparsers) -> None:
     soak.add_argument('--params', action='append', default=[], metavar='FILE')
     soak.add_argument('--work-dir', type=Path, help='bag, logs and soak.json')
     soak.set_defaults(func=run_soak)
+
+    kinematics = sub.add_parser(
+        'kinematics',
+        help='IK/FK accuracy, FK iterations and the cost of one call (CPU time)',
+        description='Print one JSON object: round_trip (IK then FK of random poses: worst '
+        'errors and iterations), tracking (FK iterations seeded by the previous sample at '
+        'rate_hz), ik_batch (seconds for a batch) and per_call_cpu_us. Timings are medians of '
+        '--repeats runs of CPU time.',
+    )
+    kinematics.add_argument('--poses', type=int, default=10_000, help='round-trip poses')
+    kinematics.add_argument('--repeats', type=int, default=5, help='timing runs (median)')
+    kinematics.add_argument('--seed', type=int, default=2026, help='RNG seed')
+    kinematics.add_argument('--ik-batch', type=int, default=100_000, metavar='N',
+                            help='poses of the IK batch')  # fmt: skip
+    kinematics.add_argument('--tracking-ticks', type=int, default=10_000, metavar='N',
+                            help='samples of the tracking chain')  # fmt: skip
+    kinematics.add_argument('--calls', type=int, default=2_000, metavar='N',
+                            help='calls per timing run of the per-call costs')  # fmt: skip
+    kinematics.add_argument('--params', action='append', default=[], metavar='FILE')
+    kinematics.set_defaults(func=run_kinematics)
+
+    recorder = sub.add_parser(
+        'recorder',
+        help="`smc-stewart record` under the graph's load: messages/s, MB/s, CPU, losses",
+        description="One process publishes the graph's topics at --rate, `smc-stewart record` "
+        'records them in another; print one JSON object: messages_per_s, payload_mb_per_s, '
+        'file_mb_per_s, recorder_cpu_share, publisher_cpu_share, published_per_s, '
+        'recorded_ratio, expected, dropped (from the sequence numbers).',
+    )
+    recorder.add_argument('--duration', type=float, default=10.0, metavar='S',
+                          help='measuring window (default 10)')  # fmt: skip
+    recorder.add_argument('--rate', type=float, default=1000.0, metavar='HZ',
+                          help='publish rate (default 1000)')  # fmt: skip
+    recorder.add_argument('--compression', default='zstd', choices=('zstd', 'lz4', 'none'))
+    recorder.add_argument('--domain', type=int, metavar='ID',
+                          help='ROS_DOMAIN_ID (default: the environment\'s)')  # fmt: skip
+    recorder.add_argument('--work-dir', type=Path, help='bag and logs (an empty directory)')
+    recorder.set_defaults(func=run_recorder)
+
+    canopen = sub.add_parser(
+        'canopen',
+        help='CANopen bus load of the configured PDO layout (computed, not measured)',
+        description='Print one JSON object: rate_hz and, per layout (classic CAN, CAN FD '
+        '1/8 Mbit/s, CAN FD with one I/O module per limb), frames_per_cycle, cycle_time_us '
+        '(worst case), utilisation_at_rate and max_rate_hz (within canopen.bus.max_utilisation).',
+    )
+    canopen.add_argument('--params', action='append', default=[], metavar='FILE')
+    canopen.set_defaults(func=run_canopen)
+
+    report = sub.add_parser(
+        'report',
+        help='run the benchmarks and write docs/results.md (and the README table) from their JSON',
+        description='Run the benchmarks (parts: canopen, tracking, kinematics, recorder, rate, '
+        'sweep), each writing DIR/<part>.json stamped with the date, commit and machine, then '
+        'render docs/results.md from every part JSON in DIR (tracking plots beside it). The '
+        'JSON is committed beside results.md: --from-json renders from it without measuring. '
+        'Prints the files it wrote.',
+    )
+    report.add_argument('--out', type=Path, metavar='FILE',
+                        help='the markdown to write (default docs/results.md)')  # fmt: skip
+    source = report.add_mutually_exclusive_group()
+    source.add_argument('--json', type=Path, metavar='DIR', dest='json_dir',
+                        help='where each part writes its JSON (default docs/results)')  # fmt: skip
+    source.add_argument('--from-json', type=Path, metavar='DIR',
+                        help='run nothing: render from the part JSON in DIR')  # fmt: skip
+    report.add_argument(
+        '--only', action='extend', type=_part_names, metavar='NAMES',
+        help='comma-separated parts to run (the others are rendered from the JSON already in '
+        'DIR); with --from-json, the parts to render',
+    )  # fmt: skip
+    report.add_argument(
+        '--quick', action='store_true',
+        help='a small subset in well under a minute, for tests (no sweep, 1 s runs, few '
+        'poses); needs --out and --json: its figures are not the results',
+    )  # fmt: skip
+    report.add_argument(
+        '--readme', type=Path, metavar='FILE',
+        help='also replace the headline table between <!-- results:begin --> and '
+        '<!-- results:end --> in FILE (nothing outside them changes)',
+    )  # fmt: skip
+    report.set_defaults(func=run_report)
 
 
 def _deployment_arguments(parser) -> None:
@@ -234,4 +318,159 @@ def run_soak(args: argparse.Namespace) -> int:
         print(f'bench soak: {exc}', file=sys.stderr)
         return 1
     print(json.dumps(result, indent=2))
+    return 0
+
+
+def run_kinematics(args: argparse.Namespace) -> int:
+    from smc_stewart.benchmarks.kinematics import run_kinematics_benchmark
+    from smc_stewart.core.params import ConfigError
+
+    try:
+        result = run_kinematics_benchmark(
+            args.poses, args.repeats, args.seed, args.ik_batch, args.tracking_ticks, args.calls,
+            args.params, progress=lambda stage: print(f'{stage} ...', file=sys.stderr),
+        )  # fmt: skip
+    except (ConfigError, ValueError) as exc:
+        print(f'bench kinematics: {exc}', file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def run_recorder(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from smc_stewart.benchmarks.recorder import run_recorder_benchmark
+
+    if not (args.duration > 0 and args.rate > 0):
+        print('bench recorder: --duration and --rate must be positive', file=sys.stderr)
+        return 2
+    try:
+        result = run_recorder_benchmark(
+            args.duration, args.rate, args.compression, args.work_dir, args.domain,
+            progress=lambda text: print(f'bench recorder: {text}', file=sys.stderr),
+        )  # fmt: skip
+    except (RuntimeError, subprocess.SubprocessError) as exc:
+        print(f'bench recorder: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def run_canopen(args: argparse.Namespace) -> int:
+    from smc_stewart.benchmarks.bus_load import bus_load_table
+    from smc_stewart.core.params import ConfigError
+
+    try:
+        result = bus_load_table(args.params)
+    except ConfigError as exc:
+        print(f'bench canopen: {exc}', file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _part_names(text: str) -> list[str]:
+    from smc_stewart.benchmarks.report import PARTS
+
+    names = [name.strip() for name in text.split(',') if name.strip()]
+    unknown = [name for name in names if name not in PARTS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f'unknown part(s) {", ".join(unknown) or repr(text)}: choose from {", ".join(PARTS)}'
+        )
+    return names
+
+
+def _report_command(args: argparse.Namespace, out: Path, json_dir: Path) -> str:
+    """The command line of this report, options in a fixed order."""
+    from smc_stewart.benchmarks.report import DEFAULT_JSON_DIR, DEFAULT_OUT
+
+    words = ['smc-stewart', 'bench', 'report']
+    if out != DEFAULT_OUT:
+        words += ['--out', str(out)]
+    if args.from_json is not None:
+        words += ['--from-json', str(json_dir)]
+    elif json_dir != DEFAULT_JSON_DIR:
+        words += ['--json', str(json_dir)]
+    if args.only:
+        words += ['--only', ','.join(args.only)]
+    if args.quick:
+        words.append('--quick')
+    if args.readme is not None:
+        words += ['--readme', str(args.readme)]
+    return shlex.join(words)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from smc_stewart.benchmarks import report as rp
+    from smc_stewart.benchmarks.report_markdown import MarkerError, check_markers
+    from smc_stewart.benchmarks.tracking import GROUPS
+    from smc_stewart.core.params import ConfigError
+
+    def fail(text: str) -> int:
+        print(f'bench report: {text}', file=sys.stderr)
+        return 2
+
+    if args.quick and args.from_json is not None:
+        return fail('--quick runs benchmarks, --from-json runs none: give one of them')
+    if args.quick and (args.out is None or args.json_dir is None):
+        return fail('--quick figures are not the results: give --out and --json outside docs/ '
+                    '(e.g. --out /tmp/report/results.md --json /tmp/report)')  # fmt: skip
+    out = args.out or rp.DEFAULT_OUT
+    json_dir = args.from_json or args.json_dir or rp.DEFAULT_JSON_DIR
+    if args.readme is not None:
+        try:
+            check_markers(args.readme.read_text(), str(args.readme))
+        except (OSError, MarkerError) as exc:
+            return fail(str(exc))
+    if args.from_json is not None and not json_dir.is_dir():
+        return fail(f'--from-json {json_dir}: no such directory')
+    command = _report_command(args, out, json_dir)
+    outputs = [out, json_dir, out.parent / rp.PLATFORM_FIGURE]
+    outputs += [out.parent / f'tracking_{g}.png' for g in GROUPS]
+    outputs += [args.readme] if args.readme is not None else []
+    failed = []
+    if args.from_json is None:
+        names = args.only or list(rp.QUICK_PARTS if args.quick else rp.PARTS)
+        ctx = rp.make_context(args.quick, out.parent,
+                              lambda text: print(text, file=sys.stderr))  # fmt: skip
+        print(f'bench report: parts {", ".join(names)}; logs in {ctx.work_dir}', file=sys.stderr)
+        for name in [n for n in rp.PARTS if n in names]:
+            again = _report_command(
+                argparse.Namespace(**{**vars(args), 'only': [name], 'readme': None}), out, json_dir
+            )
+            print(f'[{name}] running', file=sys.stderr)
+            try:
+                envelope = rp.run_part(name, ctx, outputs, again)
+            except (ConfigError, RuntimeError, OSError, ValueError,
+                    subprocess.SubprocessError) as exc:  # fmt: skip
+                print(f'[{name}] failed: {exc}', file=sys.stderr)
+                failed.append(name)
+                continue
+            path = json_dir / f'{name}.json'
+            rp.write_json(path, envelope)
+            print(f'[{name}] done in {envelope["stamp"]["took_s"]:.1f} s', file=sys.stderr)
+            print(path)
+    try:
+        names = (args.only or rp.PARTS) if args.from_json is not None else rp.PARTS
+        parts = rp.load_parts(json_dir, names)
+    except rp.ReportError as exc:
+        return fail(str(exc))
+    if not parts:
+        return fail(f'no part JSON in {json_dir} ({", ".join(f"{n}.json" for n in rp.PARTS)})')
+    rp.write_results(out, rp.render(parts, out, json_dir, command, outputs))
+    print(out)
+    if args.readme is not None:
+        try:
+            rp.write_readme(args.readme, parts, out, command)
+        except (OSError, MarkerError) as exc:  # changed since the check at the start
+            return fail(str(exc))
+        print(args.readme)
+    if failed:
+        print(f'bench report: failed: {", ".join(failed)} (their JSON, if any, is older)',
+              file=sys.stderr)  # fmt: skip
+        return 1
     return 0
