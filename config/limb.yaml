@@ -48,7 +48,7 @@
         friction_scale: 1.0
         piezo_gain_scale: 1.0
     sensors:
-      encoder_counts_per_rev: 2048    # motor encoder (Sec. 7.2): 16.5 nm per count here
+      encoder_counts_per_rev: 2048    # motor encoder (Sec. 7.2): 16.5 nm of nut per count
       tip_resolution_m: 1.0e-9        # capacitive tip sensor, 1 nm resolution
       tip_noise_std_m: 3.0e-10        # its white noise, rms (m)
     control:
@@ -66,7 +66,7 @@
         # tip_aided = tip sensor minus the nominal piezo model, its offset pinned by the count
         # crossings, kept within the count (dual stage; single stage uses interval);
         # interval = the macro observer's prediction kept within the encoder count;
-        # raw = the count itself (16.5 nm steps; the nut then hunts at rest).
+        # raw = the count itself (one-count steps; the nut then hunts at rest).
         encoder_estimate: tip_aided
         tip_aided:
           drift_m_per_s: 1.0e-8       # how fast the piezo model's offset may change (m/s)
@@ -74,10 +74,9 @@
       macro_observer:                 # SMC disturbance observer (4.2)-(4.9) on m_N, K_N
         c_per_s: 100.0
         d_per_s: 100.0
-        # K (N s^2/m). 400: the bristle-held nut stays stiller under the tip sensor's noise
-        # (platform p_x 50 um 1.76 nm, 20.9x better than single stage; wider margins,
-        # 15.2 dB / 43.1 deg); 800 (before 2026-12-18, presets/fast_moves.yaml) rejects the
-        # fast limb moves' friction sooner (limb 1.5 mm sigmoid 5.4 nm against 11.3 nm).
+        # K (N s^2/m). Lower keeps the bristle-held nut stiller under the tip sensor's noise,
+        # higher rejects a fast move's friction sooner (presets/fast_moves.yaml: 800);
+        # the choice: docs/decisions/observer_defaults.md.
         gain_k: 400.0
         derivative: backward
         derivative_filter_hz: 0.0
@@ -89,21 +88,19 @@
         derivative: backward
         derivative_filter_hz: 0.0
         centre_m: 1.0e-5              # piezo extension held at rest in dual-stage mode (m)
-        # Feed-forward (dual_stage.py _micro_feedforward): the nominal piezo inverse of the
-        # macro stage's tracking error r - q_1 when the voltage acts, from the measured nut
-        # (the tip-aided estimate) through an alpha-beta tracker (alpha_beta.py); `model`:
-        # from the macro observer's free-mass prediction, which lags the friction's
-        # break-away (`bench tracking` platform rows 3.6-5.8 nm instead of 2.4-2.5 nm).
+        # Feed-forward of the piezo (5.4): the nominal piezo inverse of the macro stage's
+        # tracking error r - q_1 when the voltage acts. `measured`: from the tip-aided nut
+        # estimate through an alpha-beta tracker (alpha_beta.py); `model`: from the macro
+        # observer's free-mass prediction (4.2), which lags the friction's break-away.
         feedforward: true
         feedforward_source: measured  # measured | model
-        # Tracker bandwidth (Hz): lower averages more of the 1 nm tip sensor's noise (holding,
-        # slow moves), higher follows the macro errors of fast moves. With the macro
-        # observer's K 400: 10 Hz platform p_x 50 um 1.76 nm, limb 1.5 mm sigmoid 11.3 nm;
-        # 15 Hz 1.9 / 9.7 nm; 30 Hz 2.3 / 6.3 nm (presets/fast_moves.yaml: K 800, 15 Hz).
+        # Alpha-beta tracker bandwidth (Hz): lower averages more of the tip sensor's noise
+        # (holding, slow moves), higher follows the macro errors of fast moves
+        # (presets/fast_moves.yaml: 15); docs/decisions/observer_defaults.md.
         feedforward_filter_hz: 10.0
         # After a (re)start the piezo's centre moves from where the piezo stands to centre_m
         # along a quintic over this time (s), the nut with it (the macro target); 0 = a step
-        # (the nut then runs at its current limit: 1 um of tip error at start-up, 18 nm now).
+        # (the nut then runs at its current limit and the tip error at start-up is ~40x larger).
         recentre_s: 0.3
         nominal_branch_gain: true     # nominal T_em times the hysteresis branch gain a/(C_tot + a)
       micro_observer:                 # SMC disturbance observer on m_p, c_p, k_p, T_em

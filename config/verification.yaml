@@ -58,8 +58,8 @@
         # Point-to-point profile ('sigmoid', the thesis's, or 'quintic').
         profile: sigmoid
       tolerance:
-        # Verdict of the command (exit 1 when any is exceeded). With the model above the
-        # measured figures are about 10x below these (see README).
+        # Verdict of the command (exit 1 when any is exceeded); the model above meets them
+        # with a margin (`smc-stewart verify-kinematics`).
         position_m: 2.0e-8
         orientation_rad: 5.0e-8
         constraint_residual_m: 1.0e-8

@@ -67,10 +67,18 @@ def test_ament_resource_marker_exists():
     assert (ROOT / 'resource' / PACKAGE).is_file()
 
 
+# Presets that are aliases of the defaults: they set nothing, so they cannot drift from them.
+ALIAS_PRESETS = {'fine_positioning.yaml'}
+
+
 @pytest.mark.parametrize('path', sorted((ROOT / 'config').rglob('*.yaml')), ids=lambda p: p.name)
 def test_every_config_file_is_a_ros2_parameter_file(path):
     params = load_param_file(path)
-    assert params, f'{path} defines no parameters for /**'
+    if path.name in ALIAS_PRESETS:
+        assert params == {}, f'{path} is an alias of the defaults and must set nothing'
+        assert 'alias of the defaults' in path.read_text()
+    else:
+        assert params, f'{path} defines no parameters for /**'
 
 
 @pytest.mark.parametrize('exe', ROS_EXECUTABLES)

@@ -4,10 +4,7 @@
 # b_h / a_h and alpha_h. These values give 18.9 % (span 19.3 um), see
 # smc_stewart.core.hysteresis.quasi_static_loop_width.
 # With a loop this wide the nominal piezo model's offset changes faster as the voltage moves, so
-# the tip-aided nut estimate allows it to drift faster (`smc-stewart bench tracking --params`
-# this file: platform p_x 0.2 mm / 0.1 mm / 50 um 9.6 / 9.2 / 8.2 nm; at the default drift
-# of 1e-8 m/s p_x 50 um 9.4 nm. With the defaults before 2026-12-18, presets/fast_moves.yaml:
-# 9.8 / 10.6 / 10.1 nm, and 12.0 nm at 1e-8 m/s; 9.2-11.2 nm for drifts from 1e-7 to 1e-6).
+# the tip-aided nut estimate allows it to drift faster (control.macro.tip_aided.drift_m_per_s).
 /**:
   ros__parameters:
     plant:

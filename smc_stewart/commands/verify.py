@@ -1,4 +1,4 @@
-"""Verb ``verify-kinematics``: our kinematics and payload statics against MuJoCo (issue 9).
+"""Verb ``verify-kinematics``: our kinematics and payload statics against MuJoCo.
 
 ``smc-stewart verify-kinematics [--poses N] [--seed S] [--params FILE] [--json]
 [--write-model FILE]`` builds the MuJoCo model of the platform from the configured geometry

@@ -3,7 +3,7 @@
 Importing this package (every node executable does, before numpy) limits OpenBLAS to one
 thread unless ``OPENBLAS_NUM_THREADS`` is already set: the nodes' linear algebra is 2x2 to
 6x6 per tick, where a BLAS thread pool only competes with the graph's other processes for
-the cores (measured: ~5 % more process CPU per tick with the default pool on 2 cores).
+the cores.
 """
 
 import os

@@ -3,8 +3,8 @@
 rclcpp's ``use_intra_process_comms`` hands a message published in a process to the
 subscriptions of the same process directly, through a buffer per subscription, and uses the
 middleware only for subscribers elsewhere (ros2/design, "Intra-process communications").
-rclpy has no such thing: every message between two nodes of one process went through Fast
-DDS (about 30 us of the publisher's CPU and a wake-up and a take on the other side). This
+rclpy has no such thing: every message between two nodes of one process goes through Fast
+DDS (serialisation and a send on the publisher's CPU, a wake-up and a take on the other side). This
 module adds it for the nodes of one process:
 
 - The process's DDS participant is told to ignore its own endpoints (the Fast DDS participant

@@ -1,12 +1,11 @@
 """An executor whose per-tick path is lean: subscriptions and timers straight off a wait set.
 
-Measured here (``scripts/bench_executor.py``, publish + wait + take + callback of one
-JointState): rclpy's ``SingleThreadedExecutor`` spends about 175 us of CPU per delivered
-message, most of it rebuilding its wait set over every entity of every node (six parameter
-services per node, clients, guard conditions, QoS event waitables) and wrapping each
-callback in a task; waiting on the subscriptions and timers alone and calling the callback
-directly costs about 45 us. At 1 kHz a limb controller takes two messages per tick and the
-bridge six, so that difference is most of the loop's CPU.
+Why (docs/decisions/executor.md, with the figures): rclpy's ``SingleThreadedExecutor``
+rebuilds its wait set over every entity of every node on each wake-up (six parameter services
+per node, clients, guard conditions, QoS event waitables) and wraps each callback in a task;
+at 1 kHz, with two messages per tick for a limb controller and six for the bridge, that is
+most of the loop's CPU. Waiting on the subscriptions and timers alone and calling the
+callbacks directly costs about a quarter of it.
 
 :class:`TickExecutor` therefore waits on the nodes' subscriptions and fast timers only and
 runs their callbacks itself (taking messages and calling timers as rclpy's executor does).
@@ -24,7 +23,7 @@ concurrently, as with the single-threaded executor. Ctrl-C / SIGTERM (rclpy's si
 shut the context down) end :meth:`spin` within one service poll.
 
 Polled subscriptions: every message that wakes a process costs its main thread a wait-set
-return and a take (about 60 us of CPU here), also when the node only needs the message
+return and a take, also when the node only needs the message
 later. :func:`set_polled` keeps a subscription out of the wait set: its messages stay in the
 middleware's queue (bounded by the QoS depth; KEEP_LAST drops the oldest) until the node calls
 :func:`take_pending`, which takes them in order and runs the subscription's callback for each.

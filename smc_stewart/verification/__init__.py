@@ -1,4 +1,4 @@
-"""Independent checks of our kinematics and statics against other tools (issue 9).
+"""Independent checks of our kinematics and statics against other tools.
 
 :mod:`~smc_stewart.verification.mujoco_model` writes a MuJoCo model of the 6-SPS platform
 from a :class:`~smc_stewart.core.geometry.PlatformGeometry`; :mod:`~smc_stewart.verification.

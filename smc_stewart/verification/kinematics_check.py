@@ -1,4 +1,4 @@
-"""Drive the MuJoCo platform to our inverse-kinematics lengths and compare (issue 9).
+"""Drive the MuJoCo platform to our inverse-kinematics lengths and compare.
 
 The thesis's check (section 6.5.1): limb elongations computed with the inverse kinematics
 (6.33) for reference trajectories of P were fed to an MSC.ADAMS model, whose plate motion

@@ -1,4 +1,4 @@
-"""A MuJoCo model of the 6-SPS Stewart platform, generated from our geometry (issue 9).
+"""A MuJoCo model of the 6-SPS Stewart platform, generated from our geometry.
 
 The thesis checked its inverse kinematics (6.33) with an MSC.ADAMS model of the platform
 (section 6.5.1, Figures 6.3-6.11). This module builds the same check on an independent
