@@ -194,7 +194,12 @@ def _check_headline(table: list[list[str]], parts: dict[str, dict]) -> None:
         calls = parts['kinematics']['result']['per_call_cpu_us']
         row = next(r for name, r in rows.items() if name.startswith('one call: IK'))
         values = row[1].removesuffix(' us').split(' / ')
-        keys = ('inverse_kinematics', 'limb_lengths', 'forward_kinematics_tracking_loop_mean')
+        keys = (
+            'inverse_kinematics',
+            'limb_lengths',
+            'forward_kinematics_tracking_loop_mean',
+            'forward_kinematics_compiled_from_previous_sample',
+        )
         for cell, key in zip(values, keys, strict=True):
             assert _close(cell, calls[key])
     if 'recorder' in parts:
@@ -279,7 +284,8 @@ def _fixture_parts() -> dict[str, dict]:
                          'cpu_seconds_lengths_only': 0.03328},
             'per_call_cpu_us': {'inverse_kinematics': 110.25, 'limb_lengths': 8.2934,
                                 'forward_kinematics_from_previous_sample': 112.46,
-                                'forward_kinematics_tracking_loop_mean': 90.692},
+                                'forward_kinematics_tracking_loop_mean': 90.692,
+                                'forward_kinematics_compiled_from_previous_sample': 5.125},
         },
         'recorder': {'rate_hz': 1000.0, 'duration_s': 10.001, 'compression': 'zstd',
                      'messages_per_s': 10023.3, 'payload_mb_per_s': 1.499, 'file_mb_per_s': 0.336,

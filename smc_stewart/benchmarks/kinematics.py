@@ -15,7 +15,10 @@ busy machine does not inflate them; the IK batch reports the wall time too.
 - IK batch: ``inverse_kinematics`` (lengths, elongations and the full reachability verdict
   incl. the condition-number test) of ``ik_batch`` poses (100,000), and the bare lengths.
 - Per-call cost (us): one pose through ``inverse_kinematics``, ``limb_lengths`` and
-  ``forward_kinematics`` seeded by the previous sample.
+  ``forward_kinematics`` seeded by the previous sample (the readable reference), and the
+  same solve through the compiled kernel the graph runs per tick
+  (:func:`~smc_stewart.core.compiled.kinematics.forward_kinematics_one`,
+  ``core.implementation: compiled``).
 """
 
 from __future__ import annotations
@@ -188,10 +191,16 @@ def run_kinematics_benchmark(
     say('per-call costs')
     k = max(1, int(np.argmax(slow == slow.max())))  # a tick that needs the most updates
     previous = Pose(positions[k - 1], rotations[k - 1])
+    from smc_stewart.core.compiled.kinematics import forward_kinematics_one
+
+    forward_kinematics_one(geometry, lengths[k], seed=previous)  # compiled or cache-loaded
     timed = {
         'inverse_kinematics': lambda: inverse_kinematics(geometry, p[0], R[0]),
         'limb_lengths': lambda: limb_lengths(geometry, p[0], R[0]),
         'forward_kinematics_from_previous_sample': lambda: forward_kinematics(
+            geometry, lengths[k], seed=previous
+        ),
+        'forward_kinematics_compiled_from_previous_sample': lambda: forward_kinematics_one(
             geometry, lengths[k], seed=previous
         ),
     }

@@ -324,6 +324,8 @@ KINEMATICS_ROWS: tuple[tuple[str, str, Callable[[Any], str]], ...] = (
      'per_call_cpu_us.forward_kinematics_from_previous_sample', sig),
     ('FK per tick, mean over the tracking chain (CPU us)',
      'per_call_cpu_us.forward_kinematics_tracking_loop_mean', sig),
+    ('one call: FK from the previous sample, worst tick, compiled (the graph\'s path, CPU us)',
+     'per_call_cpu_us.forward_kinematics_compiled_from_previous_sample', sig),
 )  # fmt: skip
 
 
@@ -523,9 +525,10 @@ def headline_rows(parts: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
                      TARGET_SEPARATE_HZ, command('sweep')])  # fmt: skip
     if 'kinematics' in parts:
         calls = parts['kinematics']['result']['per_call_cpu_us']
-        rows.append(['one call: IK with verdict / limb lengths / FK per tick (CPU)',
+        rows.append(['one call: IK with verdict / limb lengths / FK per tick / FK compiled (CPU)',
                      f'{sig(calls["inverse_kinematics"])} / {sig(calls["limb_lengths"])} / '
-                     f'{sig(calls["forward_kinematics_tracking_loop_mean"])} us', '',
+                     f'{sig(calls["forward_kinematics_tracking_loop_mean"])} / '
+                     f'{sig(calls["forward_kinematics_compiled_from_previous_sample"])} us', '',
                      command('kinematics')])  # fmt: skip
     if 'recorder' in parts:
         rec = parts['recorder']['result']
