@@ -62,6 +62,16 @@ def pytest_collection_modifyitems(config, items):
         items[:] = [item for item in items if not item.get_closest_marker('perf')]
 
 
+@pytest.fixture(scope='session', autouse=True)
+def compiled_kernels_cached():
+    """Every numba kernel compiled once, here, before a test starts a node: the node processes
+    then load them from the on-disk cache instead of each compiling them at the same time
+    (a fresh clone's first graph would otherwise compile them in eight processes at once)."""
+    from smc_stewart.core.compiled import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(scope='session')
 def ros_domain() -> int:
     assert _LEASE is not None

@@ -10,7 +10,9 @@ import json
 import shlex
 import sys
 import tempfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers) -> None:
@@ -255,6 +257,21 @@ def run_rate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_result(
+    verb: str, compute: Callable[[], Any], failures: Mapping[type | tuple[type, ...], int]
+) -> int:
+    """Run ``compute`` and print its result as JSON (exit 0), or the error of one of
+    ``failures`` (exception kinds -> exit code) as ``bench VERB: reason`` on stderr."""
+    kinds = tuple(k for key in failures for k in (key if isinstance(key, tuple) else (key,)))
+    try:
+        result = compute()
+    except kinds as exc:
+        print(f'bench {verb}: {exc}', file=sys.stderr)
+        return next(code for key, code in failures.items() if isinstance(exc, key))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def run_tracking(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.tracking import GROUPS, run
     from smc_stewart.core.params import ConfigError, load_params
@@ -308,33 +325,21 @@ def run_soak(args: argparse.Namespace) -> int:
         bar = '#' * int(30 * min(elapsed_s / total_s, 1.0))
         print(f'  [{bar:<30}] {elapsed_s:6.0f} / {total_s:.0f} s', file=sys.stderr)
 
-    try:
-        result = run_soak_benchmark(
-            args.minutes, args.rate, not args.separate, args.params, work,
-            warmup_s=args.warmup, sample_period_s=args.sample_period,
-            record=not args.no_record, progress=progress,
-        )  # fmt: skip
-    except RuntimeError as exc:
-        print(f'bench soak: {exc}', file=sys.stderr)
-        return 1
-    print(json.dumps(result, indent=2))
-    return 0
+    return _print_result('soak', lambda: run_soak_benchmark(
+        args.minutes, args.rate, not args.separate, args.params, work,
+        warmup_s=args.warmup, sample_period_s=args.sample_period,
+        record=not args.no_record, progress=progress,
+    ), {RuntimeError: 1})  # fmt: skip
 
 
 def run_kinematics(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.kinematics import run_kinematics_benchmark
     from smc_stewart.core.params import ConfigError
 
-    try:
-        result = run_kinematics_benchmark(
-            args.poses, args.repeats, args.seed, args.ik_batch, args.tracking_ticks, args.calls,
-            args.params, progress=lambda stage: print(f'{stage} ...', file=sys.stderr),
-        )  # fmt: skip
-    except (ConfigError, ValueError) as exc:
-        print(f'bench kinematics: {exc}', file=sys.stderr)
-        return 2
-    print(json.dumps(result, indent=2))
-    return 0
+    return _print_result('kinematics', lambda: run_kinematics_benchmark(
+        args.poses, args.repeats, args.seed, args.ik_batch, args.tracking_ticks, args.calls,
+        args.params, progress=lambda stage: print(f'{stage} ...', file=sys.stderr),
+    ), {(ConfigError, ValueError): 2})  # fmt: skip
 
 
 def run_recorder(args: argparse.Namespace) -> int:
@@ -345,29 +350,17 @@ def run_recorder(args: argparse.Namespace) -> int:
     if not (args.duration > 0 and args.rate > 0):
         print('bench recorder: --duration and --rate must be positive', file=sys.stderr)
         return 2
-    try:
-        result = run_recorder_benchmark(
-            args.duration, args.rate, args.compression, args.work_dir, args.domain,
-            progress=lambda text: print(f'bench recorder: {text}', file=sys.stderr),
-        )  # fmt: skip
-    except (RuntimeError, subprocess.SubprocessError) as exc:
-        print(f'bench recorder: {exc}', file=sys.stderr)
-        return 1
-    print(json.dumps(result, indent=2))
-    return 0
+    return _print_result('recorder', lambda: run_recorder_benchmark(
+        args.duration, args.rate, args.compression, args.work_dir, args.domain,
+        progress=lambda text: print(f'bench recorder: {text}', file=sys.stderr),
+    ), {(RuntimeError, subprocess.SubprocessError): 1})  # fmt: skip
 
 
 def run_canopen(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.bus_load import bus_load_table
     from smc_stewart.core.params import ConfigError
 
-    try:
-        result = bus_load_table(args.params)
-    except ConfigError as exc:
-        print(f'bench canopen: {exc}', file=sys.stderr)
-        return 2
-    print(json.dumps(result, indent=2))
-    return 0
+    return _print_result('canopen', lambda: bus_load_table(args.params), {ConfigError: 2})
 
 
 def _part_names(text: str) -> list[str]:
