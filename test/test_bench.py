@@ -124,9 +124,12 @@ def _check_rate_result(
     assert ticks > 0 and missed >= 0
     assert result['on_time_ticks'] + result['late_ticks'] == ticks  # every tick judged
     # Every period of the window is a tick or a missed one (counted on the timer's grid),
-    # however many the machine missed: their sum is the window at the rate, within a period.
+    # however many the machine missed: their sum is the window at the rate, within a period
+    # at each end of it, and what a stall of the host between a report's stamp and its
+    # counters adds (a few ms were seen; the gap-based count was off by 1.5 %).
     periods = ticks + missed
-    assert abs(periods - result['expected_ticks']) <= 1, (periods, result)
+    tolerance = max(2, round(0.0025 * result['expected_ticks']))
+    assert abs(periods - result['expected_ticks']) <= tolerance, (periods, result)
     assert result['on_time_ratio'] == result['on_time_ticks'] / periods  # missed: not on time
     assert 0 <= result['held_ticks'] <= ticks
     assert result['held_ratio'] == result['held_ticks'] / ticks

@@ -407,6 +407,10 @@ class BridgeNode(GraphNode):
     # ---- diagnostics ---------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
+        # Stamped as the counters below are read: bench rate times its window between two
+        # reports' stamps.
+        self._refresh_clock()
+        stamp_ns = self.get_clock().now().nanoseconds
         wd = self._watchdog
         loop = self._loop
         level = {
@@ -445,8 +449,6 @@ class BridgeNode(GraphNode):
             **self._overload.summary(),
             **self._backend.diagnostics(),
         }
-        self._refresh_clock()
-        stamp_ns = self.get_clock().now().nanoseconds
         report = m.status_report('bridge', level, message, values)
         self._diag_pub.publish(m.diagnostics_bytes(stamp_ns, [report]))
 
