@@ -34,7 +34,7 @@ from pathlib import Path
 
 import yaml
 
-from smc_stewart.interfaces import NS_PER_S
+from smc_stewart.interfaces import sec_nanosec_to_ns
 
 CLOCK_TICKS_PER_S = os.sysconf('SC_CLK_TCK')
 MAX_RE_ENABLES = 3  # attempts to leave a start-up safe hold before the window
@@ -148,7 +148,7 @@ class GraphMonitor:
                 self.bridge = {kv.key: kv.value for kv in status.values}
                 self.bridge['_received'] = str(time.monotonic())
                 stamp = msg.header.stamp  # the bridge's clock as it read its counters
-                self.bridge['_stamp_ns'] = str(stamp.sec * NS_PER_S + stamp.nanosec)
+                self.bridge['_stamp_ns'] = str(sec_nanosec_to_ns(stamp.sec, stamp.nanosec))
             elif status.name.startswith('limb_controller'):
                 self.limbs[status.name] = {kv.key: kv.value for kv in status.values}
 

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from smc_stewart.benchmarks import report_markdown as md
+from smc_stewart.benchmarks.rate import steal_s
 
 __all__ = [
     'PARTS',
@@ -179,19 +180,7 @@ def git_state(outputs: Sequence[Path] = ()) -> dict[str, Any]:
     return {'commit': commit.strip(), 'dirty': dirty}
 
 
-def _steal_s() -> float:
-    from smc_stewart.benchmarks.rate import steal_s
-
-    return steal_s()
-
-
 # ---- the parts ---------------------------------------------------------------------------
-
-
-def _load_system_rate_hz() -> float:
-    from smc_stewart.core.params import load_params
-
-    return float(load_params(('system',))['rate_hz'])
 
 
 def _part_canopen(ctx: Context) -> tuple[Any, list[str]]:
@@ -250,8 +239,9 @@ def _without_bag_path(result: dict) -> dict:
 
 def _part_rate(ctx: Context) -> tuple[Any, list[str]]:
     from smc_stewart.benchmarks.rate import run_rate_benchmark
+    from smc_stewart.core.params import configured_rate_hz
 
-    rate_hz = _load_system_rate_hz()
+    rate_hz = configured_rate_hz()
     duration = ctx.sizes.rate_duration_s
     result = {}
     commands = []
@@ -300,7 +290,7 @@ RUNNERS: dict[str, Callable[[Context], tuple[Any, list[str]]]] = {
 
 def run_part(name: str, ctx: Context, outputs: Sequence[Path], report_command: str) -> dict:
     """Run one part; its envelope (stamped). Exceptions of the benchmark propagate."""
-    started_utc, load0, steal0, t0 = _utc_now(), os.getloadavg(), _steal_s(), time.monotonic()
+    started_utc, load0, steal0, t0 = _utc_now(), os.getloadavg(), steal_s(), time.monotonic()
     git = git_state(outputs)
     result, commands = RUNNERS[name](ctx)
     stamp = {
@@ -311,7 +301,7 @@ def run_part(name: str, ctx: Context, outputs: Sequence[Path], report_command: s
         'load_average_start': list(load0),
         'load_average_end': list(os.getloadavg()),
         # CPU time the hypervisor took during the part (s, all cores; rate.steal_s).
-        'host_steal_s': _steal_s() - steal0,
+        'host_steal_s': steal_s() - steal0,
     }
     return {
         'part': name,

@@ -190,10 +190,10 @@ def _resolve_rate(args: argparse.Namespace, verb: str) -> bool:
     its gains); False, with the reason printed, if a file cannot be read."""
     if args.rate is not None:
         return True
-    from smc_stewart.core.params import ConfigError, load_params
+    from smc_stewart.core.params import ConfigError, configured_rate_hz
 
     try:
-        args.rate = float(load_params(('system',), args.params)['rate_hz'])
+        args.rate = configured_rate_hz(args.params)
     except (ConfigError, KeyError, TypeError, ValueError) as exc:
         print(f'{verb}: {exc}', file=sys.stderr)
         return False

@@ -143,6 +143,11 @@ def load_params(
     return params
 
 
+def configured_rate_hz(overrides: Iterable[str | os.PathLike] = ()) -> float:
+    """The graph's loop rate ``rate_hz`` (Hz): config/system.yaml with ``overrides`` on top."""
+    return float(load_params(('system',), overrides)['rate_hz'])
+
+
 def section(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     """The parameters under ``prefix.`` with the prefix removed."""
     head = prefix.rstrip('.') + '.'

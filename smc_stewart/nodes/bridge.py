@@ -242,10 +242,11 @@ class BridgeNode(GraphNode):
                 self.get_logger().info(f'lockstep end reached at tick {loop.tick}: clock stopped')
                 self._publish_diagnostics()  # at once: the end is what a lockstep run waits for
             return
-        now = time.monotonic()
+        now_ns = time.monotonic_ns()
+        now = now_ns / NS_PER_S  # s, as time.monotonic()
         sent_ns = time.time_ns()
         missed_before = self._period.missed_ticks
-        self._period.tick(now, self._next_call_ns())
+        self._period.tick(now, self._next_call_ns(now_ns))
         if self._poll_commands:
             for sub in self._command_subs:
                 take_pending(sub)  # every command that arrived since the last tick
@@ -268,15 +269,16 @@ class BridgeNode(GraphNode):
         self._update_pose(stamp_ns, tip)
         self._last_state_mono = now
 
-    def _next_call_ns(self) -> int | None:
-        """The loop timer's next call (steady clock, ns; None in lockstep): a point of its grid,
+    def _next_call_ns(self, now_ns: int) -> int | None:
+        """The loop timer's next call after ``now_ns`` (steady clock, ns, as
+        ``time.monotonic_ns``; None in lockstep): a point of its grid,
         which it keeps when it skips the periods it was too late for, so the periods a tick
         missed are counted from the grid (:class:`PeriodMonitor`), not guessed from the gap."""
         timer = self._loop_timer
         if timer is None:
             return None
         until_ns = timer.time_until_next_call()
-        return None if until_ns is None else time.monotonic_ns() + until_ns
+        return None if until_ns is None else now_ns + until_ns
 
     def _publish_state(self, stamp_ns: int, macro: np.ndarray, tip: np.ndarray) -> None:
         if self._clock_pub is not None:
