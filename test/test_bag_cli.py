@@ -14,8 +14,17 @@ from bag_helpers import QOS_RELIABLE_VOLATILE, TYPESTORE, serialize
 
 from smc_stewart.bag.errors import BagError
 from smc_stewart.bag.export import csv_name
-from smc_stewart.bag.plot import limb_tracking_errors, load_plot_data, quaternion_to_rpy, scale_for
+from smc_stewart.bag.plot import (
+    PlotData,
+    limb_tracking_errors,
+    load_plot_data,
+    orientation_errors,
+    plot_figure,
+    quaternion_to_rpy,
+    scale_for,
+)
 from smc_stewart.bag.writer import BagWriter
+from smc_stewart.core.rotations import rpy_to_quaternion
 
 T = TYPESTORE.types
 T0_NS = 1_700_000_000_000_000_000
@@ -143,6 +152,93 @@ def test_plot_writes_a_png_image(contract_bag, tmp_path):
 
     image = matplotlib.image.imread(out)
     assert image.shape[0] > 1000 and image.shape[1] > 800
+
+
+def _blocks(fig) -> dict[str, list]:
+    blocks: dict[str, list] = {}
+    for ax in fig.axes:
+        if hasattr(ax, 'block'):  # twin axes (a rotating reference) have none
+            blocks.setdefault(ax.block, []).append(ax)
+    return blocks
+
+
+def test_plot_limb_panel_has_six_colours_with_a_legend_on_one_scale(contract_bag):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_hex
+
+    fig = plot_figure(contract_bag)
+    try:
+        limb = _blocks(fig)['limb']
+        assert len(limb) == 6
+        colours = [to_hex(ax.lines[0].get_color()) for ax in limb]
+        assert len(set(colours)) == 6
+        labels = [t.get_text() for ax in limb for t in ax.get_legend().get_texts()]
+        assert labels == [f'limb {i}' for i in range(1, 7)]
+        assert len({ax.get_ylim() for ax in limb}) == 1  # the limbs compare at a glance
+        # limb i lags by i nm (plus half a tick of the ramp): each trace is its own limb.
+        means = [np.nanmean(ax.lines[0].get_ydata()) for ax in limb]
+        np.testing.assert_allclose(np.diff(means), 1.0, rtol=1e-6)  # nm
+    finally:
+        plt.close(fig)
+
+
+def _pose_data(t, rpy_ref, rpy_meas) -> PlotData:
+    data = PlotData()
+    zeros = np.zeros((t.size, 3))
+    data.poses['/platform/pose_reference'] = (t, zeros, np.asarray(rpy_ref))
+    data.poses['/platform/pose'] = (t + 1e-4, zeros, np.asarray(rpy_meas))
+    return data
+
+
+def test_orientation_errors_are_reference_minus_measured_each_angle():
+    t = np.arange(100) * 1e-3
+    ref = np.stack([0 * t, 0 * t, 0.2 * t], axis=1)  # a yaw ramp, 0.2 rad/s
+    lag = np.array([3e-9, -2e-8, 5e-6])
+    t_out, err = orientation_errors(_pose_data(t, ref, ref + 0.2e-4 * np.array([0, 0, 1]) - lag))
+    np.testing.assert_allclose(t_out, t + 1e-4)
+    np.testing.assert_allclose(err[:-1], np.tile(lag, (99, 1)), rtol=0, atol=1e-15)
+    assert np.isnan(err[-1]).all()  # after the last reference sample: not extrapolated
+    # Across +-pi the error is the short way round, not 2 pi.
+    wrapped = np.full((t.size, 3), np.pi - 1e-3)
+    _, err = orientation_errors(_pose_data(t, wrapped, -wrapped))
+    np.testing.assert_allclose(err[:-1], -2e-3, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope='module')
+def rotating_bag(tmp_path_factory):
+    """A yaw ramp to 995 urad; measured: roll 10 nrad, pitch 5 urad, yaw 2 nrad behind."""
+    path = tmp_path_factory.mktemp('rot') / 'run'
+    Q = T['geometry_msgs/msg/Quaternion']
+    with BagWriter(path) as bag:
+        for topic in ('/platform/pose_reference', '/platform/pose'):
+            bag.add_topic(topic, 'geometry_msgs/msg/PoseStamped', [QOS_RELIABLE_VOLATILE])
+        for k in range(N_TICKS):
+            yaw = 1e-3 * k / N_TICKS
+            for topic, rpy, dt in (
+                ('/platform/pose_reference', (0.0, 0.0, yaw), 0),
+                ('/platform/pose', (-1e-8, -5e-6, yaw - 2e-9), 1),
+            ):
+                msg = _pose(k, 0.0)
+                msg.pose.orientation = Q(*rpy_to_quaternion(np.array(rpy)))
+                bag.write(topic, serialize(msg), T0_NS + k * PERIOD_NS + dt)
+    return path
+
+
+def test_plot_orientation_panel_shows_each_angle_at_its_own_scale(rotating_bag):
+    import matplotlib.pyplot as plt
+
+    fig = plot_figure(rotating_bag)
+    try:
+        axes = _blocks(fig)['orientation']
+        assert [ax.get_ylabel() for ax in axes] == [
+            'e_roll [nrad]', 'e_pitch [urad]', 'e_yaw [nrad]'
+        ]  # fmt: skip
+        peaks = [np.nanmax(np.abs(ax.lines[0].get_ydata())) for ax in axes]
+        np.testing.assert_allclose(peaks, [10.0, 5.0, 2.0], rtol=5e-3)  # + 1 ns of the ramp
+        twins = [ax for ax in fig.axes if not hasattr(ax, 'block')]
+        assert [ax.get_ylabel() for ax in twins] == ['yaw ref [urad]']  # only yaw rotates
+    finally:
+        plt.close(fig)
 
 
 def test_plot_of_a_bag_without_plot_topics_is_refused(tmp_path):

@@ -1,5 +1,6 @@
 """The umbrella command: every contract verb is present, ROS args are split off."""
 
+import argparse
 import subprocess
 import sys
 
@@ -66,3 +67,48 @@ def test_unknown_verb_is_refused():
 )
 def test_split_ros_args(argv, app, ros):
     assert cli.split_ros_args(argv) == (app, ros)
+
+
+def _every_parser(parser=None, name='smc-stewart'):
+    """(name, parser) of the umbrella command and of every verb and sub-verb."""
+    parser = parser or cli.build_parser()
+    yield name, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for verb, sub in action.choices.items():
+                yield from _every_parser(sub, f'{name} {verb}')
+
+
+def test_every_verbs_help_shows_real_defaults_only():
+    shown = 0
+    for name, parser in _every_parser():
+        text = ' '.join(parser.format_help().split())
+        for empty in ('(default: None)', '(default: False)', '(default: [])'):
+            assert empty not in text, (name, empty)
+        shown += text.count('(default: ')
+        for action in parser._actions:  # a number or a word as default: it is shown
+            default = action.default
+            if (
+                action.option_strings
+                and isinstance(default, (int, float, str))
+                and not isinstance(default, bool)
+                and default != argparse.SUPPRESS
+                and 'default' not in (action.help or '').lower()  # the help says it itself
+            ):
+                assert f'(default: {default})' in text, (name, action.option_strings)
+    assert shown > 10
+
+
+def test_help_of_a_verb_shows_an_option_default_without_a_help_text():
+    text = ' '.join(_run('play', '--help').stdout.split())
+    assert '--rate R (default: 1.0)' in text
+
+
+def test_mode_help_says_which_names_are_one_mode():
+    from smc_stewart.core.dual_stage import MODE_ALIASES, MODE_NAMES, mode_help
+
+    text = mode_help()
+    assert 'dual_stage (= smc_dob_dual)' in text
+    for alias, mode in MODE_ALIASES.items():
+        assert f'{alias} (= {mode})' in text
+    assert all(name in text for name in MODE_NAMES)

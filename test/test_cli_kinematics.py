@@ -1,4 +1,5 @@
-"""The ``ik`` and ``fk`` verbs, run as the real command in a subprocess."""
+"""The ``ik`` and ``fk`` verbs, run as the real command in a subprocess, and the pose grammar
+they share with ``send-pose`` (:mod:`smc_stewart.core.pose_args`), parsed without ROS."""
 
 import json
 import subprocess
@@ -7,7 +8,10 @@ import sys
 import numpy as np
 import pytest
 
+from smc_stewart import cli
 from smc_stewart.core.geometry import PlatformGeometry
+from smc_stewart.core.pose_args import PoseArgumentError, pose_from_args
+from smc_stewart.nodes import send_pose
 
 HOME_LENGTH_M = float(PlatformGeometry.default().home_lengths_m[0])
 
@@ -66,7 +70,8 @@ def test_ik_quaternion_and_zyz_forms_agree_with_rpy():
     ('args', 'match'),
     [
         (('ik', '0', '0', '0.3', '--quat', '0', '0', '0', '2'), 'has norm 2'),
-        (('ik', '0', '0', '0.3', '0', '0'), 'expected 3 angles after X Y Z, got 2'),
+        (('ik', '0', '0', '0.3', '0', '0'), 'expected 3 angles after X Y Z (ROLL PITCH YAW)'),
+        (('ik', '0', '0', '0.3', '--zyz'), '--zyz needs the three angles PHI THETA PSI'),
         (('ik', '0', '0', '0.3', '0', '0', '0', '--quat', '0', '0', '0', '1'), 'not both'),
         (('ik', '0', '0', '0.3', '0', '0', '0', '--params', '/nonexistent.yaml'), 'cannot read'),
     ],
@@ -78,12 +83,87 @@ def test_ik_invalid_input_exits_2_with_a_message(args, match):
     assert done.stdout == ''
 
 
-def test_ik_of_a_nan_pose_still_prints_valid_json():
-    done = _run('ik', '0', '0', 'nan', '0', '0', '0', '--json')
-    assert done.returncode == 1
-    doc = _json(done)
-    assert doc['reachable'] is False and doc['lengths_m'] == [None] * 6
-    assert 'not finite' in doc['reason']
+@pytest.mark.parametrize('verb', ['ik', 'send-pose'])
+@pytest.mark.parametrize(
+    ('pose', 'message'),
+    [
+        (('0', 'inf', '0.3'), 'Y = inf: must be a finite number'),
+        (('nan', '0', '0.3', '0', '0', '0'), 'X = nan: must be a finite number'),
+        (('0', '0', '1e400'), 'Z = 1e400: must be a finite number'),
+        (('0', '0', '0.3', '0', '-inf', '0'), 'PITCH = -inf: must be a finite number'),
+        (('0', '0', '0.3', 'abc', '0', '0'), 'ROLL = abc: must be a finite number'),
+        (('0', '0', '0.3', '0', '0', 'x', '--zyz'), 'PSI = x: must be a finite number'),
+        (('0', '0', '0.3', '--quat', '0', '0', 'nan', '1'), 'QZ = nan: must be a finite number'),
+    ],
+)
+def test_a_non_finite_or_non_numeric_pose_value_is_refused_naming_it(verb, pose, message, capsys):
+    """Exit 2 with the argument and its value; send-pose refuses before any ROS contact."""
+    assert cli.main([verb, *pose]) == 2
+    out, err = capsys.readouterr()
+    assert message in err and out == ''
+
+
+@pytest.mark.parametrize('verb', ['ik', 'send-pose'])
+def test_the_reported_inf_is_one_line_without_traceback(verb):
+    done = _run(verb, '0', 'inf', '0.3')
+    assert done.returncode == 2
+    assert done.stderr.strip().endswith('Y = inf: must be a finite number')
+    assert len(done.stderr.strip().splitlines()) == 1 and done.stdout == ''
+
+
+def _parse(verb: str, *pose: str):
+    return cli.build_parser().parse_args([verb, *pose])
+
+
+# Every form of the usage line X Y Z [ROLL PITCH YAW] [--quat ...] [--zyz].
+POSE_FORMS = [
+    ('0', '0', '0.3'),
+    ('1e-4', '-2e-5', '0.3', '0.01', '-0.02', '0.005'),
+    ('-1e-3', '0', '0.3', '0.002', '0.001', '-0.003', '--zyz'),
+    ('0', '0', '0.3', '--quat', '0', '0', '0.0087', '0.99996'),
+]
+
+
+@pytest.mark.parametrize('pose', POSE_FORMS, ids=['xyz', 'rpy', 'zyz', 'quat'])
+def test_ik_and_send_pose_read_every_pose_form_the_same(pose):
+    by_ik = pose_from_args(_parse('ik', *pose))
+    by_send = pose_from_args(_parse('send-pose', *pose))
+    assert by_ik.orientation == by_send.orientation
+    np.testing.assert_array_equal(by_ik.position_m, by_send.position_m)
+    np.testing.assert_array_equal(by_ik.values, by_send.values)
+    # What send-pose would publish is the orientation ik computes the lengths of.
+    position, quaternion = send_pose.quaternion_of(_parse('send-pose', *pose))
+    np.testing.assert_array_equal(position, [float(v) for v in pose[:3]])
+    if by_ik.orientation != 'quat':
+        pose_ik = by_ik.pose()
+        np.testing.assert_allclose(quaternion, pose_ik.quaternion_xyzw, rtol=0, atol=1e-15)
+
+
+def test_ik_of_x_y_z_alone_is_home_orientation():
+    done = _run('ik', '0', '0', '0.3', '--json')
+    assert done.returncode == 0, done.stderr
+    np.testing.assert_allclose(_json(done)['lengths_m'], HOME_LENGTH_M, rtol=1e-15)
+
+
+@pytest.mark.parametrize('verb', ['ik', 'send-pose'])
+def test_usage_advertises_one_pose_and_more_numbers_are_refused(verb):
+    verbs = next(a for a in cli.build_parser()._actions if a.dest == 'verb')
+    usage = verbs.choices[verb].format_usage()
+    assert ' '.join(usage.split()).endswith('X Y Z [ROLL PITCH YAW]')
+    assert '...' not in usage
+    with pytest.raises(PoseArgumentError, match='expected 3 angles after X Y Z .* got 9'):
+        pose_from_args(_parse(verb, *['0', '0', '0.3', '0', '0', '0'] * 2))
+
+
+def test_help_of_both_pose_verbs_shows_units_and_defaults():
+    for verb in ('ik', 'send-pose'):
+        text = ' '.join(_run(verb, '--help').stdout.split())
+        assert 'position x in frame base (m)' in text
+        assert 'REP-103 roll, pitch, yaw (rad)' in text
+        assert '(default: None)' not in text and '(default: False)' not in text
+    text = ' '.join(_run('send-pose', '--help').stdout.split())
+    assert 'its verdict (default: 10.0)' in text
+    assert 'frame_id of the setpoint (default: base)' in text
 
 
 def test_ik_params_file_overrides_the_stroke(tmp_path):

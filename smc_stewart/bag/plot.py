@@ -4,17 +4,28 @@ Panels, from the contract topics (ARCHITECTURE.md section 2):
 
 1. platform translation, reference (``/platform/pose_reference``, dashed) vs measured
    (``/platform/pose``, solid), as displacement from the first reference sample;
-2. platform orientation (roll, pitch, yaw per REP 103) reference vs measured;
+2. platform orientation error, reference - measured roll, pitch and yaw (REP 103), one
+   axes per angle, each at its own scale (with the reference on a twin axis when it
+   rotates);
 3. platform pose tracking error, reference - measured, per translation axis;
 4. limb tracking errors ``e_i = r_i - y_i`` with ``r_i`` = ``limb_i`` of
    ``/limbs/reference`` and ``y_i`` = ``limb_<i>_tip`` of ``/limbs/state`` (the thesis's
    tracking error e(k) of eq. (2.15)/(4.6) for the dual-stage limb), the reference being
-   interpolated linearly onto the state's receive times.
+   interpolated linearly onto the state's receive times: one axes and one colour per limb,
+   a common scale.
 
 Each panel picks its unit from its data (nm, um, mm or m; nrad, urad, mrad or rad), so a
-50 um sigmoid and a 5 nm residual are both readable. Extra ``--topic`` arguments add one
-panel each with the numeric fields of that topic. A missing topic leaves its panel with a
-note instead of failing. Time is seconds from the start of the bag (log time).
+50 um sigmoid and a 5 nm residual are both readable. The measured pose is the bridge's
+forward kinematics of the measured tip positions, so it carries the tip sensors'
+quantisation (``sensors.tip_resolution_m``, 1 nm): yaw moves all six limbs by the same
+amount (alternating sign), so the measured yaw takes steps of one resolution times the
+inverse Jacobian's yaw row (about 6.7 nrad at home), while roll and pitch mix the limbs with
+unequal weights and look continuous. That is the sensor, not the plot or the message
+(float64 throughout); at their own scales all three angles are readable.
+
+Extra ``--topic`` arguments add one panel each with the numeric fields of that topic. A
+missing topic leaves its panel with a note instead of failing. Time is seconds from the
+start of the bag (log time).
 """
 
 from __future__ import annotations
@@ -47,7 +58,9 @@ __all__ = [
     'PlotData',
     'limb_tracking_errors',
     'load_plot_data',
+    'orientation_errors',
     'plot_bag',
+    'plot_figure',
     'quaternion_to_rpy',
     'scale_for',
 ]
@@ -165,6 +178,37 @@ def _note(ax, text: str) -> None:
     ax.text(0.5, 0.5, text, ha='center', va='center', transform=ax.transAxes, color='0.4')
 
 
+def orientation_errors(data: PlotData) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t, (N, 3) errors [rad]) of reference - measured roll, pitch, yaw, or None.
+
+    The reference's angles (unwrapped) are interpolated linearly onto the measured pose's
+    times; the difference is wrapped into [-pi, pi). NaN outside the reference's time range.
+    """
+    ref = data.poses.get(POSE_REFERENCE)
+    meas = data.poses.get(POSE_MEASURED)
+    if ref is None or meas is None:
+        return None
+    t_ref, _, rpy_ref = ref
+    t, _, rpy = meas
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    errors = np.full((t.size, 3), np.nan)
+    for k in range(3):
+        reference = np.interp(t, t_ref, np.unwrap(rpy_ref[:, k]))
+        wrapped = np.mod(reference - rpy[:, k] + np.pi, 2 * np.pi) - np.pi
+        errors[:, k] = np.where(inside, wrapped, np.nan)
+    return t, errors
+
+
+def _layout(n_extra: int) -> list[tuple[str, float]]:
+    """(block, height in inches) of each axes row, top to bottom."""
+    rows = [('translation', 3.0)]
+    rows += [('orientation', 1.7)] * 3
+    rows += [('translation_error', 3.0)]
+    rows += [('limb', 1.1)] * N_LIMBS
+    rows += [('extra', 3.0)] * n_extra
+    return rows
+
+
 def plot_bag(
     bag: str | os.PathLike, out_png: str | os.PathLike, topics: Iterable[str] = ()
 ) -> Path:
@@ -175,6 +219,25 @@ def plot_bag(
     BagError
         Unreadable bag, none of the topics present, or the image cannot be written.
     """
+    import matplotlib.pyplot as plt
+
+    fig = plot_figure(bag, topics)
+    out = Path(out_png)
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise BagError(f'cannot write {out}: {exc.strerror}') from exc
+    finally:
+        plt.close(fig)
+    return out
+
+
+def plot_figure(bag: str | os.PathLike, topics: Iterable[str] = ()):
+    """The matplotlib Figure of :func:`plot_bag` (Agg backend); the caller closes it.
+
+    Each axes has a ``block`` attribute naming its panel: ``translation``,
+    ``orientation`` (3: roll, pitch, yaw), ``translation_error``, ``limb`` (6) or ``extra``.
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -182,15 +245,23 @@ def plot_bag(
 
     extra = list(topics)
     data = load_plot_data(bag, extra)
-    n_panels = 4 + len(extra)
-    fig, axes = plt.subplots(n_panels, 1, figsize=(11, 3.0 * n_panels), sharex=True)
+    rows = _layout(len(extra))
+    heights = [h for _, h in rows]
+    fig, all_axes = plt.subplots(
+        len(rows), 1, figsize=(11, sum(heights) + 1.0), sharex=True,
+        gridspec_kw={'height_ratios': heights},
+    )  # fmt: skip
+    blocks: dict[str, list] = {}
+    for (block, _), ax in zip(rows, all_axes, strict=True):
+        ax.block = block
+        blocks.setdefault(block, []).append(ax)
     fig.suptitle(f'{Path(bag).name}: reference vs measured', fontsize=13)
     ref = data.poses.get(POSE_REFERENCE)
     meas = data.poses.get(POSE_MEASURED)
     origin = ref[1][0] if ref else (meas[1][0] if meas else np.zeros(3))
     colors = ('tab:blue', 'tab:orange', 'tab:green')
 
-    ax = axes[0]
+    ax = blocks['translation'][0]
     series = [(s, name) for s, name in ((ref, 'reference'), (meas, 'measured')) if s]
     if series:
         factor, unit = scale_for(np.concatenate([s[1] - origin for s, _ in series]))
@@ -211,20 +282,9 @@ def plot_bag(
         _note(ax, f'no {POSE_REFERENCE} / {POSE_MEASURED} in bag')
     ax.set_title('Platform translation (from first reference sample)')
 
-    ax = axes[1]
-    if series:
-        factor, unit = scale_for(np.concatenate([s[2] for s, _ in series]), angle=True)
-        for s, name in series:
-            style = '--' if name == 'reference' else '-'
-            for k, (angle, color) in enumerate(zip(('roll', 'pitch', 'yaw'), colors, strict=True)):
-                ax.plot(s[0], s[2][:, k] * factor, style, color=color, label=f'{angle} {name}')
-        ax.set_ylabel(f'angle [{unit}]')
-        ax.legend(ncol=6, fontsize=8, loc='best')
-    else:
-        _note(ax, f'no {POSE_REFERENCE} / {POSE_MEASURED} in bag')
-    ax.set_title('Platform orientation (roll, pitch, yaw; REP 103)')
+    _plot_orientation_errors(blocks['orientation'], data, colors)
 
-    ax = axes[2]
+    ax = blocks['translation_error'][0]
     if ref and meas:
         err = np.stack([np.interp(meas[0], ref[0], ref[1][:, k]) for k in range(3)], axis=1)
         err -= meas[1]
@@ -237,20 +297,9 @@ def plot_bag(
         _note(ax, 'needs both platform pose topics')
     ax.set_title('Platform translation error (reference - measured)')
 
-    ax = axes[3]
-    limb = limb_tracking_errors(data)
-    if limb is not None:
-        t, err = limb
-        factor, unit = scale_for(err)
-        for i in range(N_LIMBS):
-            ax.plot(t, err[:, i] * factor, label=f'limb {i + 1}')
-        ax.set_ylabel(f'error [{unit}]')
-        ax.legend(ncol=6, fontsize=8, loc='best')
-    else:
-        _note(ax, f'needs {LIMBS_REFERENCE} and {LIMBS_STATE}')
-    ax.set_title('Limb tracking error e_i = reference limb_i - tip limb_i_tip')
+    _plot_limb_errors(blocks['limb'], data, plt.get_cmap('tab10'))
 
-    for ax, topic in zip(axes[4:], extra, strict=True):
+    for ax, topic in zip(blocks.get('extra', []), extra, strict=True):
         t, fields = data.extra[topic]
         for name, values in fields.items():
             ax.plot(t, values, label=name)
@@ -259,15 +308,58 @@ def plot_bag(
             ax.legend(ncol=4, fontsize=7, loc='best')
         else:
             _note(ax, 'no numeric fields')
-    for ax in axes:
+    for ax in all_axes:
         ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel('time from bag start [s]')
-    fig.tight_layout()
-    out = Path(out_png)
-    try:
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise BagError(f'cannot write {out}: {exc.strerror}') from exc
-    finally:
-        plt.close(fig)
-    return out
+    all_axes[-1].set_xlabel('time from bag start [s]')
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.4 / (sum(heights) + 1.0)))  # room: suptitle
+    return fig
+
+
+def _plot_orientation_errors(axes: list, data: PlotData, colors) -> None:
+    """One axes per angle, each in its own unit; the reference on a twin axis if it moves."""
+    axes[0].set_title('Platform orientation error (reference - measured; REP 103), own scales')
+    errors = orientation_errors(data)
+    if errors is None:
+        for ax in axes:
+            _note(ax, 'needs both platform pose topics')
+        return
+    t, err = errors
+    t_ref, _, rpy_ref = data.poses[POSE_REFERENCE]
+    for k, (ax, angle, color) in enumerate(
+        zip(axes, ('roll', 'pitch', 'yaw'), colors, strict=True)
+    ):
+        factor, unit = scale_for(err[:, k], angle=True)
+        ax.plot(t, err[:, k] * factor, color=color, lw=0.8, label=f'e_{angle}')
+        ax.set_ylabel(f'e_{angle} [{unit}]')
+        handles, labels = ax.get_legend_handles_labels()
+        top = ax
+        reference = rpy_ref[:, k]
+        if np.ptp(reference) > 0:  # a rotating reference: show it, on its own scale
+            ref_factor, ref_unit = scale_for(reference, angle=True)
+            top = ax.twinx()
+            top.plot(t_ref, reference * ref_factor, '--', color='0.45', lw=1.0,
+                     label=f'{angle} reference')  # fmt: skip
+            top.set_ylabel(f'{angle} ref [{ref_unit}]', color='0.45')
+            more_handles, more_labels = top.get_legend_handles_labels()
+            handles, labels = handles + more_handles, labels + more_labels
+        top.legend(handles, labels, ncol=2, fontsize=8, loc='upper right')  # above both
+
+
+def _plot_limb_errors(axes: list, data: PlotData, cmap) -> None:
+    """One axes per limb, one colour each, a common scale so the limbs compare."""
+    axes[0].set_title('Limb tracking error e_i = reference limb_i - tip limb_i_tip')
+    limb = limb_tracking_errors(data)
+    if limb is None:
+        for ax in axes:
+            _note(ax, f'needs {LIMBS_REFERENCE} and {LIMBS_STATE}')
+        return
+    t, err = limb
+    factor, unit = scale_for(err)
+    finite = err[np.isfinite(err)] * factor
+    low, high = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
+    pad = 0.05 * (high - low) or 1.0
+    for i, ax in zip(LIMB_NUMBERS, axes, strict=True):
+        ax.plot(t, err[:, i - 1] * factor, color=cmap(i - 1), lw=0.8, label=f'limb {i}')
+        ax.set_ylim(low - pad, high + pad)
+        ax.set_ylabel(f'e_{i} [{unit}]')
+        ax.legend(fontsize=8, loc='upper right')

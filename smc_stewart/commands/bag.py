@@ -140,7 +140,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'record',
         help='record topics to a rosbag2 MCAP bag directory',
         description='Record topics (default: all, including ones that appear later) into a '
-        'rosbag2 bag directory: metadata.yaml + .mcap. Ctrl-C or SIGTERM closes the bag.',
+        'rosbag2 bag directory: metadata.yaml + .mcap. Ctrl-C or SIGTERM closes the bag. '
+        'Log time is the wall clock; for a lockstep graph (launch --lockstep, simulated time '
+        'on /clock) add --use-sim-time, or the bag is timed by the wall clock, not by the '
+        "graph's simulated time.",
     )
     rec.add_argument('out_dir', metavar='OUT_DIR', help='bag directory to create')
     rec.add_argument('topics', nargs='*', metavar='TOPIC', help='topics (default: all)')
@@ -164,7 +167,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         '--duration', type=_positive_float, default=None, metavar='S', help='stop after S s'
     )
     rec.add_argument(
-        '--use-sim-time', action='store_true', help='log time from /clock (lockstep runs)'
+        '--use-sim-time',
+        action='store_true',
+        help='log time from /clock: needed with a lockstep graph (launch --lockstep)',
     )
     rec.add_argument(
         '--deterministic',

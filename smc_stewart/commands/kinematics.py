@@ -1,11 +1,12 @@
 """Verbs ``ik`` and ``fk``: the platform kinematics at the command line.
 
-``smc-stewart ik X Y Z ROLL PITCH YAW`` (m, rad, REP-103 roll/pitch/yaw) prints the six limb
-lengths and elongations and whether the pose is reachable; ``--quat QX QY QZ QW`` replaces
-the angles by a quaternion, ``--zyz`` reads the three angles as the thesis's ZYZ Euler
-angles (6.35). ``smc-stewart fk L1 .. L6`` (limb lengths, m) prints the pose. Poses are
-absolute, of the platform frame in frame ``base``. ``--json`` prints exactly one JSON
-document with the keys of ARCHITECTURE.md section 3.
+``smc-stewart ik X Y Z [ROLL PITCH YAW]`` (m, rad, REP-103 roll/pitch/yaw; no angles: no
+rotation) prints the six limb lengths and elongations and whether the pose is reachable;
+``--quat QX QY QZ QW`` replaces the angles by a quaternion, ``--zyz`` reads the three angles
+as the thesis's ZYZ Euler angles (6.35). The pose grammar is ``send-pose``'s, from
+:mod:`smc_stewart.core.pose_args`. ``smc-stewart fk L1 .. L6`` (limb lengths, m) prints
+the pose. Poses are absolute, of the platform frame in frame ``base``. ``--json`` prints
+exactly one JSON document with the keys of ARCHITECTURE.md section 3.
 
 Exit codes: 0 success, 1 unreachable pose / forward kinematics failure (reason on
 stderr), 2 invalid input or configuration.
@@ -15,13 +16,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 
-# argparse only takes '-0.5'-like strings as negative numbers; widen it to exponents too
-# (``-1e-3``), which are common for small displacements. No option of these verbs looks
-# like a number, so nothing becomes ambiguous.
-_NEGATIVE_NUMBER = re.compile(r'^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$', re.IGNORECASE)
+from smc_stewart.core.pose_args import NEGATIVE_NUMBER, add_pose_arguments, pose_from_args
 
 EXIT_OK = 0
 EXIT_UNREACHABLE = 1
@@ -37,7 +34,7 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         help='ROS 2 parameter YAML overriding config/platform.yaml (repeatable)',
     )
     parser.add_argument('--json', action='store_true', help='print one JSON document')
-    parser._negative_number_matcher = _NEGATIVE_NUMBER
+    parser._negative_number_matcher = NEGATIVE_NUMBER
 
 
 def register(subparsers) -> None:
@@ -47,26 +44,7 @@ def register(subparsers) -> None:
         help='inverse kinematics of one pose: limb lengths, elongations, reachability',
         description='Limb lengths (m) of a platform pose in frame base, eq. (6.33).',
     )
-    ik.add_argument('x', type=float, metavar='X', help='position x (m)')
-    ik.add_argument('y', type=float, metavar='Y', help='position y (m)')
-    ik.add_argument('z', type=float, metavar='Z', help='position z (m); home is 0.300')
-    ik.add_argument(
-        'angles',
-        type=float,
-        nargs='*',
-        metavar='ANGLE',
-        help='ROLL PITCH YAW (rad, REP 103), or PHI THETA PSI with --zyz; omit with --quat',
-    )
-    ik.add_argument(
-        '--quat',
-        type=float,
-        nargs=4,
-        metavar=('QX', 'QY', 'QZ', 'QW'),
-        help='orientation as a quaternion (x, y, z, w) instead of angles',
-    )
-    ik.add_argument(
-        '--zyz', action='store_true', help='the angles are ZYZ Euler angles (thesis eq. 6.35)'
-    )
+    add_pose_arguments(ik)  # the same grammar as send-pose
     _add_common(ik)
     ik.set_defaults(func=run_ik)
 
@@ -91,23 +69,6 @@ def _error(message: str) -> None:
     print(f'smc-stewart: {message}', file=sys.stderr)
 
 
-def _pose_from_args(args):
-    from smc_stewart.core.kinematics import Pose
-
-    position = [args.x, args.y, args.z]
-    if args.quat is not None:
-        if args.angles:
-            raise ValueError('give either ROLL PITCH YAW or --quat, not both')
-        if args.zyz:
-            raise ValueError('--zyz applies to angles, not to --quat')
-        return Pose.from_quaternion(position, args.quat)
-    if len(args.angles) != 3:
-        raise ValueError(f'expected 3 angles after X Y Z, got {len(args.angles)}')
-    if args.zyz:
-        return Pose.from_zyz(position, args.angles)
-    return Pose.from_rpy(position, args.angles)
-
-
 def run_ik(args: argparse.Namespace) -> int:
     """``smc-stewart ik``: print lengths, elongations and the reachability verdict."""
     from smc_stewart.core.kinematics import inverse_kinematics_pose
@@ -115,7 +76,7 @@ def run_ik(args: argparse.Namespace) -> int:
 
     try:
         geometry = _geometry(args)
-        pose = _pose_from_args(args)
+        pose = pose_from_args(args).pose()
     except (ConfigError, ValueError) as exc:
         _error(f'ik: {exc}')
         return EXIT_INVALID

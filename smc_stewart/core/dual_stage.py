@@ -79,12 +79,27 @@ __all__ = [
     'SingleStageSmc',
     'hysteresis_branch_gain',
     'make_limb_controller',
+    'mode_help',
 ]
 
 MODES = ('smc_dob_dual', 'smc_dob_single', 'pid_dual', 'pid_single')
 MODE_ALIASES = {'dual_stage': 'smc_dob_dual', 'single_stage': 'smc_dob_single', 'pid': 'pid_dual'}
 # Every name make_limb_controller accepts: the aliases and the modes.
 MODE_NAMES = (*MODE_ALIASES, *MODES)
+
+
+def mode_help() -> str:
+    """Help text of a ``--mode`` option: every mode, each alias shown with what it stands for.
+
+    ``'limb controller mode: dual_stage (= smc_dob_dual), ..., pid_single'``, so the help
+    says that two names are one mode.
+    """
+    aliases = {mode: [a for a, m in MODE_ALIASES.items() if m == mode] for mode in MODES}
+    names = [
+        ', '.join(f'{alias} (= {mode})' for alias in aliases[mode]) if aliases[mode] else mode
+        for mode in MODES
+    ]
+    return 'limb controller mode: ' + ', '.join(names)
 
 
 class LimbController:

@@ -1,7 +1,12 @@
 """``send_pose`` / ``smc-stewart send-pose``: publish one pose setpoint, wait for the verdict.
 
+One pose per call, ``X Y Z [ROLL PITCH YAW]`` as for ``ik`` (:mod:`smc_stewart.core.pose_args`):
+the trajectory node takes one PoseStamped per setpoint (a new one re-plans from the current
+reference), so a sequence is several calls, each with its ``--at`` start time.
+
 Exit code 0 when the trajectory node accepted the setpoint, 1 when it refused it (the reason
-is printed), 3 when no trajectory node answered in time.
+is printed), 2 for arguments outside the grammar (no ROS contact), 3 when no trajectory node
+answered in time.
 """
 
 from __future__ import annotations
@@ -13,32 +18,21 @@ import time
 
 import numpy as np
 
+from smc_stewart.core.pose_args import PoseArgumentError, add_pose_arguments, pose_from_args
 from smc_stewart.interfaces import BASE_FRAME, NS_PER_S
 
 POSITION_MATCH_M = 1e-12
-EXIT_ACCEPTED, EXIT_REJECTED, EXIT_NO_ANSWER = 0, 1, 3
+EXIT_ACCEPTED, EXIT_REJECTED, EXIT_INVALID, EXIT_NO_ANSWER = 0, 1, 2, 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        'values',
-        nargs='+',
-        type=float,
-        metavar='X Y Z [ROLL PITCH YAW]',
-        help='absolute platform pose in frame base: position (m) and REP-103 roll, pitch, yaw '
-        '(rad); the orientation may be given with --quat or --zyz instead',
-    )
-    parser.add_argument('--quat', nargs=4, type=float, metavar=('QX', 'QY', 'QZ', 'QW'))
-    parser.add_argument(
-        '--zyz', action='store_true', help='the three angles are the thesis ZYZ Euler angles (6.35)'
-    )
+    """One pose (:mod:`smc_stewart.core.pose_args`, the grammar of ``ik``) and the options."""
+    add_pose_arguments(parser)
     parser.add_argument(
         '--at', type=float, default=0.0, metavar='S',
         help="start time on the graph's clock (s); default 0 = now",
     )  # fmt: skip
-    parser.add_argument(
-        '--frame', default=BASE_FRAME, help=f'frame_id of the setpoint ({BASE_FRAME})'
-    )
+    parser.add_argument('--frame', default=BASE_FRAME, help='frame_id of the setpoint')
     parser.add_argument(
         '--timeout', type=float, default=10.0, metavar='S',
         help='seconds to wait for a trajectory node and its verdict',
@@ -46,32 +40,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def quaternion_of(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray]:
-    """(position (3,), quaternion xyzw (4,)) from the parsed command line."""
-    from smc_stewart.core import rotations
+    """(position (3,), quaternion xyzw (4,)) from the parsed command line.
 
-    values = list(args.values)
-    if args.quat is not None:
-        if len(values) != 3:
-            raise SystemExit('send-pose: with --quat give only X Y Z')
-        return np.array(values), np.array(args.quat)
-    if len(values) not in (3, 6):
-        raise SystemExit('send-pose: give X Y Z ROLL PITCH YAW (or X Y Z --quat QX QY QZ QW)')
-    angles = np.array(values[3:] if len(values) == 6 else [0.0, 0.0, 0.0])
-    if args.zyz:
-        quaternion = rotations.matrix_to_quaternion(rotations.zyz_to_matrix(angles))
-    else:
-        quaternion = rotations.rpy_to_quaternion(angles)
-    return np.array(values[:3]), quaternion
+    Raises PoseArgumentError (a ValueError naming the argument) for a pose outside the
+    grammar; a ``--quat`` quaternion is passed on as given, for the trajectory node to judge.
+    """
+    pose = pose_from_args(args)
+    return pose.position_m, pose.quaternion_xyzw()
 
 
 def send(args: argparse.Namespace, ros_args: list[str]) -> int:
+    try:
+        position, quaternion = quaternion_of(args)
+    except PoseArgumentError as exc:  # refused before any ROS contact
+        print(f'send-pose: {exc}', file=sys.stderr)
+        return EXIT_INVALID
+
     import rclpy
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import PoseStamped
 
     from smc_stewart.nodes import messages as m
 
-    position, quaternion = quaternion_of(args)
     rclpy.init(args=['send_pose', *ros_args])
     node = rclpy.create_node(f'send_pose_{int(time.time() * 1e3) % 1_000_000}')
     verdicts: list[DiagnosticStatus] = []
@@ -123,11 +113,11 @@ def send(args: argparse.Namespace, ros_args: list[str]) -> int:
 
 
 def main(argv=None) -> int:
-    from smc_stewart.cli import split_ros_args
+    from smc_stewart.cli import CommandParser, split_ros_args
 
     argv = list(sys.argv[1:] if argv is None else argv)
     app, ros = split_ros_args(argv)
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog='send_pose', description='Publish one pose setpoint and wait for the verdict.'
     )
     add_arguments(parser)
