@@ -8,7 +8,8 @@
     canopen:
       bus:
         # python-can interface and channel: virtual (in-process simulator), udp_multicast
-        # (simulator in another process, host-local: TTL 0), socketcan, pcan, kvaser, ...
+        # (simulator in another process, host-local: TTL 0; the channel is then a multicast
+        # group, see presets/canopen_external_simulator.yaml), socketcan, pcan, kvaser, ...
         interface: virtual
         channel: smc_stewart_can
         bitrate: 1000000              # nominal (arbitration) bit rate (bit/s)
@@ -78,5 +79,6 @@
         fault_reset_in_hold: true
       simulator:
         # Start the drive simulator inside the bridge process (interface virtual only).
-        # false: real drives, or `python -m smc_stewart.hardware.drive_simulator`.
+        # false: real drives, or `python -m smc_stewart.hardware.drive_simulator --params F`
+        # with the bridge's parameter file F (presets/canopen_external_simulator.yaml).
         in_process: true

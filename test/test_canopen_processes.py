@@ -1,8 +1,11 @@
 """The drive simulator in its own process (udp_multicast, host-local) and the bridge over DDS.
 
-Every process is started through the ``ros_processes`` fixture and stopped by PID. The
-multicast frames stay on this host (TTL 0); each test takes its own UDP port, because on
-Linux every socket on a port sees every group's frames.
+Both run as the README says: each given the shipped preset
+``config/presets/canopen_external_simulator.yaml``, from which they read the same bus. Every
+process is started through the ``ros_processes`` fixture and stopped by PID. The multicast
+frames stay on this host (TTL 0); each test takes its own UDP port, because on Linux every
+socket on a port sees every group's frames: a second file after the preset sets only that
+(and what a test needs of the bridge).
 """
 
 import json
@@ -14,11 +17,13 @@ import pytest
 from ros_harness import wait_for
 
 from smc_stewart.core.params import load_params
-from smc_stewart.hardware import cia402
+from smc_stewart.hardware import cia402, drive_simulator
 from smc_stewart.hardware.canopen_backend import CanopenBackend
+from smc_stewart.hardware.canopen_layout import CanopenLayout, bus_kwargs
 
 PROBE = str(Path(__file__).parent / 'ros_scripts' / 'probe.py')
-GROUP = '239.74.163.2'
+PRESET = Path(__file__).resolve().parents[1] / 'config/presets/canopen_external_simulator.yaml'
+HOME_M = np.array([0.0, 0.0, 0.300])
 
 
 def _port(offset: int) -> int:
@@ -26,26 +31,88 @@ def _port(offset: int) -> int:
 
 
 def _params_file(tmp_path: Path, port: int, extra: str = '') -> Path:
-    path = tmp_path / 'canopen_udp.yaml'
+    """This test's UDP port (and ``extra`` lines), to be given after the preset."""
+    path = tmp_path / 'canopen_port.yaml'
     path.write_text(
-        '/**:\n  ros__parameters:\n'
-        '    canopen:\n'
-        f"      bus: {{interface: udp_multicast, channel: '{GROUP}', udp_port: {port}}}\n"
-        '      simulator: {in_process: false}\n'
-        '      timeouts: {sdo_s: 2.0, boot_s: 5.0}\n'
-        '      sync: {pdo_timeout_s: 2.0}\n'
-        '      heartbeat: {consumer_timeout_s: 2.0}\n' + extra
+        f'/**:\n  ros__parameters:\n    canopen:\n      bus: {{udp_port: {port}}}\n' + extra
     )
     return path
 
 
+def _params_args(params: Path) -> list[str]:
+    return ['--params', str(PRESET), '--params', str(params)]
+
+
 def _start_simulator(ros_processes, params: Path, *extra: str):
     sim = ros_processes.python(
-        '-m', 'smc_stewart.hardware.drive_simulator', '--params', str(params), *extra,
+        '-m', 'smc_stewart.hardware.drive_simulator', *_params_args(params), *extra,
         name='drive_simulator',
     )  # fmt: skip
     assert wait_for(lambda: 'drive simulator on' in sim.stderr(), 60.0), sim.describe()
     return sim
+
+
+@pytest.mark.ros
+def test_simulator_and_bridge_read_the_same_bus_from_the_same_files(ros_domain, tmp_path):
+    """The bridge's parameters as rcl parses its ``--params-file``s, and the simulator's from
+    the same ``--params``: the same python-can bus (interface, group, port)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from smc_stewart.nodes.bridge import DEFAULT_FILES
+    from smc_stewart.nodes.common import declare_params
+
+    params_file = _params_file(tmp_path, _port(3))
+    context = rclpy.Context()
+    args = ['bridge', '--ros-args', '--params-file', str(PRESET), '--params-file', str(params_file)]
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node('bridge', context=context)
+        bridge_params = declare_params(node, DEFAULT_FILES, lambda params: None)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    sim_params, origin = drive_simulator.simulator_params([str(PRESET), str(params_file)])
+    bridge_bus = bus_kwargs(CanopenLayout(bridge_params))
+    assert bus_kwargs(CanopenLayout(sim_params, origin)) == bridge_bus
+    assert bridge_bus['interface'] == 'udp_multicast'
+    assert bridge_bus['port'] == _port(3)
+    assert bridge_params['backend'] == 'canopen'
+    assert origin['canopen.bus.channel'] == str(PRESET)
+    assert origin['canopen.bus.udp_port'] == str(params_file)
+
+
+def test_simulator_refuses_a_udp_multicast_channel_that_is_no_group(capsys):
+    """``--interface udp_multicast`` over the default channel: no group is made up."""
+    assert drive_simulator.main(['--interface', 'udp_multicast']) == 2
+    err = capsys.readouterr().err
+    assert "'canopen.bus.channel' = 'smc_stewart_can'" in err, err
+    assert "interface 'udp_multicast' (from option --interface)" in err, err
+    assert 'canopen.yaml' in err and 'canopen_external_simulator.yaml' in err, err
+    assert '--channel' in err, err
+
+
+@pytest.mark.ros
+def test_a_bus_that_cannot_be_opened_names_interface_channel_and_source(
+    ros_processes, tmp_path, capsys
+):
+    bad = tmp_path / 'absent_bus.yaml'
+    bad.write_text(
+        '/**:\n  ros__parameters:\n    backend: canopen\n    canopen:\n'
+        '      bus: {interface: socketcan, channel: smc_absent0}\n'
+        '      simulator: {in_process: false}\n'
+    )
+    expected = (
+        f"cannot open the CAN bus with interface 'socketcan', channel 'smc_absent0' (from {bad})"
+    )
+    assert drive_simulator.main(['--params', str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert expected in err, err
+    bridge = ros_processes.python(
+        '-m', 'smc_stewart.nodes.bridge', '--ros-args', '--params-file', str(bad), name='bridge'
+    )
+    assert bridge.wait(60.0) == 2, bridge.describe()
+    assert expected in bridge.stderr(), bridge.describe()
 
 
 @pytest.mark.slow
@@ -53,7 +120,7 @@ def test_simulator_in_another_process_over_udp_multicast(ros_processes, tmp_path
     port = _port(1)
     params_file = _params_file(tmp_path, port)
     _start_simulator(ros_processes, params_file)
-    params = load_params(('system', 'platform', 'limb', 'bridge', 'canopen'), [params_file])
+    params = load_params(('system', 'platform', 'limb', 'bridge', 'canopen'), [PRESET, params_file])
     backend = CanopenBackend(params)
     try:
         for _ in range(5):
@@ -81,6 +148,9 @@ def _probe(ros_processes, *args, timeout=90):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_fault_in_one_drive_holds_every_limb_through_the_bridge(ros_processes, tmp_path):
+    """The README's two commands (simulator, then ``launch --lockstep``, both with the preset)
+    close the loop: the bridge runs and the limbs hold the platform at home; then a drive
+    fault holds every limb."""
     params = _params_file(
         tmp_path,
         _port(2),
@@ -92,10 +162,14 @@ def test_fault_in_one_drive_holds_every_limb_through_the_bridge(ros_processes, t
     os.mkfifo(control)
     _start_simulator(ros_processes, params, '--control', str(control))
     launch = ros_processes.python(
-        '-m', 'smc_stewart.cli', 'launch', '--lockstep', '--backend', 'canopen',
-        '--params', str(params), '--log-dir', str(tmp_path / 'logs'), name='launch',
+        '-m', 'smc_stewart.cli', 'launch', '--lockstep', *_params_args(params),
+        '--log-dir', str(tmp_path / 'logs'), name='launch',
     )  # fmt: skip
-    assert _probe(ros_processes, 'running', '120', timeout=180)['ok'], launch.describe()
+    running = _probe(ros_processes, 'running', '120', timeout=180)
+    assert running['ok'], launch.describe()
+    assert running['bridge']['backend'] == 'canopen'
+    measured = _probe(ros_processes, 'pose', '/platform/pose')
+    np.testing.assert_allclose(measured['position_m'], HOME_M, atol=5e-7)
     with open(control, 'w') as pipe:
         pipe.write('fault drive_fault 3\n')
     hold = _probe(ros_processes, 'wait-hold', '60')

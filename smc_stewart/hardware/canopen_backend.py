@@ -138,6 +138,9 @@ class CanopenBackend(Backend):
         Not used by the drives (kept for the common back-end signature).
     simulator_absent : iterable of int
         Node IDs the in-process simulator leaves out (tests: a drive that does not answer).
+    bus_origin : mapping, optional
+        Where the bus keys came from (:func:`~smc_stewart.hardware.canopen_layout.bus_origin`),
+        for the messages about the bus; None: compared with the defaults only.
 
     Raises
     ------
@@ -152,9 +155,10 @@ class CanopenBackend(Backend):
         params: Mapping[str, Any],
         geometry: PlatformGeometry | None = None,
         simulator_absent=(),
+        bus_origin: Mapping[str, str] | None = None,
     ) -> None:
         params = with_canopen_defaults(params)
-        self.layout = layout = CanopenLayout(params)
+        self.layout = layout = CanopenLayout(params, bus_origin)
         self.geometry = geometry
         self.simulator = None
         self.network = None
@@ -188,7 +192,9 @@ class CanopenBackend(Backend):
                 from smc_stewart.hardware.drive_simulator import DriveSimulator
 
                 seed = require_int(params, 'sim.seed', 0, min_value=0)
-                self.simulator = DriveSimulator(params, seed=seed, absent=simulator_absent)
+                self.simulator = DriveSimulator(
+                    params, seed=seed, absent=simulator_absent, bus_origin=bus_origin
+                )
             self._start()
         except BaseException:
             self.close()
@@ -267,10 +273,9 @@ class CanopenBackend(Backend):
             network.sync.start(1.0 / layout.rate_hz)
         self._exchange()  # SYNC 0: the sensors at rest, read() of tick 0
         LOG.info(
-            'CANopen up on %s %r: drives %s, I/O %s; %d frames/cycle, %.0f %% bus load at '
+            'CANopen up on %s: drives %s, I/O %s; %d frames/cycle, %.0f %% bus load at '
             '%g Hz (max %.0f Hz)',
-            layout.interface,
-            layout.channel,
+            layout.describe_bus(),
             layout.drive_ids.tolist(),
             sorted(self.ios),
             layout.load.frames,
@@ -293,7 +298,12 @@ class CanopenBackend(Backend):
             raise CanopenStartError(
                 f'{layout.describe_node(node.id)} does not answer: SDO read of device type '
                 f'0x1000 failed ({exc}) within {layout.sdo_timeout_s:g} s '
-                "('canopen.timeouts.sdo_s'); no motion"
+                f"('canopen.timeouts.sdo_s') on {layout.describe_bus()}; no motion"
+                + (
+                    ' (is the drive simulator running, started with the same parameter file?)'
+                    if layout.interface == 'udp_multicast'
+                    else ''
+                )
             ) from exc
         except SdoAbortedError as exc:
             raise CanopenStartError(

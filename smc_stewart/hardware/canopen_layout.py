@@ -2,8 +2,9 @@
 
 One validated object shared by the back-end (master side) and the drive simulator (device
 side), so both speak the same frame layout. Validation refuses, with the key and the value:
-overlapping node IDs, an unknown python-can interface, a PDO map without the objects the
-loop needs, and a loop rate the bus cannot carry (:mod:`smc_stewart.hardware.bus_load`),
+overlapping node IDs, an unknown python-can interface, a udp_multicast channel that is not
+a multicast group, a PDO map without the objects the loop needs, and a loop rate the bus
+cannot carry (:mod:`smc_stewart.hardware.bus_load`),
 saying the highest rate it supports on this bus and on the alternative (classic CAN vs FD).
 
 Frame layout per loop cycle (synchronous, transmission type 1): one SYNC; per limb the
@@ -15,8 +16,10 @@ per PDO as a frame carries (2 on classic CAN, 16 on CAN FD), at most 4 PDOs each
 
 from __future__ import annotations
 
+import ipaddress
 import logging
-from collections.abc import Mapping
+import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -28,6 +31,7 @@ from smc_stewart.core.ball_screw import BallScrewParams
 from smc_stewart.core.params import (
     ConfigError,
     config_dir,
+    load_param_file,
     load_params,
     require_array,
     require_bool,
@@ -39,8 +43,10 @@ from smc_stewart.hardware.bus_load import BusTiming, CycleLoad, cycle_load
 from smc_stewart.interfaces import N_LIMBS
 
 __all__ = [
+    'BUS_KEYS',
     'CanopenLayout',
     'IoPdo',
+    'bus_origin',
     'drive_eds_path',
     'io_eds_path',
     'make_network',
@@ -48,6 +54,12 @@ __all__ = [
 ]
 
 PREFIX = 'canopen.'
+# The keys that choose the bus; the bridge and the drive simulator read them from the same
+# files, in the same order (:func:`bus_origin` says which file set each).
+BUS_KEYS = (PREFIX + 'bus.interface', PREFIX + 'bus.channel', PREFIX + 'bus.udp_port')
+# Node whose sections of a parameter file apply (besides /**): the bridge's, on both sides.
+BRIDGE_NODE = 'bridge'
+EXTERNAL_SIMULATOR_PRESET = 'presets/canopen_external_simulator.yaml'
 
 # Object dictionary indices (CiA 301 / 401 / 402).
 CONTROLWORD = 0x6040
@@ -115,6 +127,55 @@ def with_canopen_defaults(params: Mapping[str, Any]) -> dict[str, Any]:
     return merged
 
 
+def bus_origin(
+    params: Mapping[str, Any],
+    files: Iterable[str | os.PathLike] = (),
+    options: Mapping[str, str] | None = None,
+) -> dict[str, str]:
+    """Where each bus key's value in ``params`` came from, for messages (key of ``BUS_KEYS``
+    -> text).
+
+    ``options[key]`` (a command-line option, e.g. ``'option --channel'``) if given; else the
+    last of ``files`` (parameter files, in the order applied, read as the bridge node reads
+    them) that sets the key, if it sets this value; else the default ``config/canopen.yaml``
+    if the value is its default; else an override on the command line (a ROS ``-p``).
+    """
+    options = dict(options or {})
+    default_path = config_dir() / 'canopen.yaml'
+    defaults = load_param_file(default_path, BRIDGE_NODE)
+    layers = []
+    for path in files:
+        try:
+            layers.append((str(path), load_param_file(path, BRIDGE_NODE)))
+        except ConfigError:
+            continue  # already reported by whoever read it
+    origin = {}
+    for key in BUS_KEYS:
+        value = params.get(key, defaults.get(key))
+        setting = [(name, values[key]) for name, values in layers if key in values]
+        if key in options:
+            origin[key] = options[key]
+        elif setting and setting[-1][1] == value:
+            origin[key] = setting[-1][0]
+        elif not setting and defaults.get(key) == value:
+            origin[key] = f'the default {default_path}'
+        else:
+            origin[key] = 'an override on the command line'
+    return origin
+
+
+def external_simulator_preset() -> Path:
+    """The shipped parameter file for the drive simulator in its own process."""
+    return config_dir() / EXTERNAL_SIMULATOR_PRESET
+
+
+def _is_multicast_group(channel: str) -> bool:
+    try:
+        return ipaddress.ip_address(channel).is_multicast
+    except ValueError:
+        return False
+
+
 def _parse_objects(params: Mapping[str, Any], key: str) -> list[tuple[int, int]]:
     value = params.get(key)
     if not isinstance(value, (list, tuple)) or not value:
@@ -164,8 +225,10 @@ class CanopenLayout:
         Bus time of one loop cycle.
     """
 
-    def __init__(self, params: Mapping[str, Any]) -> None:
+    def __init__(self, params: Mapping[str, Any], origin: Mapping[str, str] | None = None) -> None:
         p = params
+        self._bus_values = {key: p.get(key) for key in BUS_KEYS}
+        self._origin = dict(origin) if origin is not None else None
         self.rate_hz = require_float(p, 'rate_hz', min_value=1.0)
         interface = require_str(p, PREFIX + 'bus.interface')
         self.interface = self._check_interface(interface)
@@ -185,6 +248,14 @@ class CanopenLayout:
         self.udp_hop_limit = require_int(
             p, PREFIX + 'bus.udp_hop_limit', 0, min_value=0, max_value=1
         )
+        if self.interface == 'udp_multicast' and not _is_multicast_group(self.channel):
+            raise ConfigError(
+                f"parameter '{PREFIX}bus.channel' = {self.channel!r}: the udp_multicast "
+                f'interface needs an IPv4 or IPv6 multicast group as its channel (got '
+                f'{self.describe_bus()}). Give the bridge and the drive simulator the same '
+                f'--params {external_simulator_preset()}, or set the group in '
+                f"'{PREFIX}bus.channel' (drive simulator: --channel GROUP)"
+            )
 
         self.drive_ids = self._node_ids(p, PREFIX + 'drives.node_ids')
         if len(set(self.drive_ids.tolist())) != N_LIMBS:
@@ -373,6 +444,32 @@ class CanopenLayout:
     # ---- helpers shared by master and simulator ------------------------------------------
 
     @property
+    def bus_sources(self) -> dict[str, str]:
+        """Where interface, channel and UDP port came from (:func:`bus_origin`)."""
+        if self._origin is None:
+            self._origin = bus_origin(self._bus_values)
+        return self._origin
+
+    def describe_bus(self) -> str:
+        """The bus with each value's origin (the UDP port for udp_multicast only), e.g.
+        ``interface 'udp_multicast', channel '239.74.163.2' (from FILE), UDP port 43113 (from
+        the default ...)``."""
+        parts = [
+            (f'interface {self.interface!r}', PREFIX + 'bus.interface'),
+            (f'channel {self.channel!r}', PREFIX + 'bus.channel'),
+        ]
+        if self.interface == 'udp_multicast':
+            parts.append((f'UDP port {self.udp_port}', PREFIX + 'bus.udp_port'))
+        groups: list[tuple[str, list[str]]] = []  # (source, texts): neighbours sharing one
+        for text, key in parts:
+            source = self.bus_sources[key]
+            if groups and groups[-1][0] == source:
+                groups[-1][1].append(text)
+            else:
+                groups.append((source, [text]))
+        return ', '.join(f'{", ".join(texts)} (from {source})' for source, texts in groups)
+
+    @property
     def node_ids(self) -> list[int]:
         """Every node on the bus: the drives, then the I/O modules."""
         return [*self.drive_ids.tolist(), *sorted(set(self.io_ids.tolist()))]
@@ -467,8 +564,8 @@ def make_network(layout: CanopenLayout):
         network.connect(**bus_kwargs(layout))
     except (OSError, ValueError, ImportError, can.CanError) as exc:
         raise ConfigError(
-            f"parameter '{PREFIX}bus.interface' = {layout.interface!r}, channel "
-            f'{layout.channel!r}: cannot open the CAN bus ({exc})'
+            f'cannot open the CAN bus with {layout.describe_bus()}: {exc} '
+            f"(parameters '{PREFIX}bus.interface', '{PREFIX}bus.channel')"
         ) from exc
     return network
 

@@ -23,16 +23,20 @@ Known limitations: no SDO block transfer, no LSS, no node guarding; the error fr
 the SocketCAN encoding (what python-can's ``socketcan`` interface reports); a node reset by
 NMT keeps its configuration (a real one would reload it from its non-volatile memory).
 
-Run standalone across processes (host-local multicast, TTL 0)::
+Run standalone across processes (host-local multicast, TTL 0), with the same parameter
+file as the bridge: the bus (interface, channel, UDP port) is read from it as the bridge
+reads it (:func:`simulator_params`)::
 
-    python -m smc_stewart.hardware.drive_simulator --interface udp_multicast
+    python -m smc_stewart.hardware.drive_simulator \
+        --params config/presets/canopen_external_simulator.yaml
+    smc-stewart launch --lockstep --params config/presets/canopen_external_simulator.yaml
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -42,6 +46,7 @@ from smc_stewart.hardware import cia402
 from smc_stewart.hardware.canopen_layout import (
     ANALOGUE_INPUT_32,
     ANALOGUE_OUTPUT_32,
+    BRIDGE_NODE,
     CONTROLWORD,
     CYCLIC_SYNCHRONOUS_TORQUE,
     ERROR_CODE,
@@ -55,12 +60,13 @@ from smc_stewart.hardware.canopen_layout import (
     SYNC_COB_ID,
     TARGET_TORQUE,
     CanopenLayout,
+    bus_origin,
     drive_eds_path,
     io_eds_path,
     make_network,
 )
 
-__all__ = ['DriveSimulator', 'FAULT_KINDS', 'main']
+__all__ = ['DriveSimulator', 'FAULT_KINDS', 'main', 'simulator_params']
 
 LOG = logging.getLogger(__name__)
 
@@ -77,6 +83,7 @@ CAN_ERR_CRTL_TX_PASSIVE = 0x20
 CAN_ERR_CRTL_ACTIVE = 0x40
 
 FAULT_KINDS = ('drive_fault', 'heartbeat', 'lost_pdo', 'bus_off', 'error_passive')
+DEFAULT_FILES = ('system', 'limb', 'bridge', 'canopen')  # config/<name>.yaml read at start
 
 
 class _Drive:
@@ -107,12 +114,21 @@ class DriveSimulator:
         Seed of the plant's tip-sensor noise (the ``sim`` back-end's ``sim.seed``).
     absent : iterable of int
         Node IDs not to create (a drive that does not answer).
+    bus_origin : mapping, optional
+        Where the bus keys came from (:func:`simulator_params`), for the messages about the
+        bus; None: compared with the defaults only.
     """
 
-    def __init__(self, params: Mapping[str, Any], seed: int = 0, absent=()) -> None:
+    def __init__(
+        self,
+        params: Mapping[str, Any],
+        seed: int = 0,
+        absent=(),
+        bus_origin: Mapping[str, str] | None = None,
+    ) -> None:
         import canopen
 
-        self.layout = layout = CanopenLayout(params)
+        self.layout = layout = CanopenLayout(params, bus_origin)
         self.plant = DualStageLimbPlant.from_params(params, n_limbs=N_LIMBS, seed=seed)
         self._lock = threading.RLock()
         self.network = make_network(layout)
@@ -360,9 +376,19 @@ def _parse_args(argv):
         '(python-can); the bridge with backend:=canopen and '
         'canopen.simulator.in_process:=false talks to it.',
     )
-    p.add_argument('--interface', help='python-can interface (default: canopen.bus.interface)')
-    p.add_argument('--channel', help='channel (default: canopen.bus.channel)')
-    p.add_argument('--params', action='append', default=[], metavar='FILE')
+    p.add_argument(
+        '--params', action='append', default=[], metavar='FILE',
+        help='ROS 2 parameter file over the defaults (repeatable), read as the bridge reads '
+        'it: give both the same files, e.g. config/presets/canopen_external_simulator.yaml',
+    )  # fmt: skip
+    p.add_argument(
+        '--interface', help='python-can interface (default: canopen.bus.interface of --params)'
+    )
+    p.add_argument(
+        '--channel',
+        help='channel, for udp_multicast a multicast group (default: canopen.bus.channel of '
+        '--params)',
+    )
     p.add_argument('--seed', type=int, help='tip-sensor noise seed (default: sim.seed)')
     p.add_argument(
         '--control', metavar='PATH',
@@ -370,6 +396,33 @@ def _parse_args(argv):
         f'"fault KIND [NODE] [persistent]" (KIND: {", ".join(FAULT_KINDS)}) or "clear"',
     )  # fmt: skip
     return p.parse_args(argv)
+
+
+def simulator_params(
+    params_files: Sequence[str] = (), interface: str | None = None, channel: str | None = None
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """The simulator's parameters and where its bus came from.
+
+    Read as the bridge reads them: the defaults (``config/{system,limb,bridge,canopen}.yaml``),
+    then each file of ``params_files`` in order (its ``/**`` and ``bridge`` sections), so the
+    same files give both the same bus. ``interface`` / ``channel`` (``--interface`` /
+    ``--channel``) replace the file's values and nothing else: a udp_multicast interface
+    whose channel is not a multicast group is refused by the layout, naming where each came
+    from. Returns ``(params, bus_origin)``
+    (:func:`~smc_stewart.hardware.canopen_layout.bus_origin`).
+    """
+    from smc_stewart.core.params import load_params
+
+    params = load_params(DEFAULT_FILES, params_files, node_name=BRIDGE_NODE)
+    options = {}
+    if interface:
+        params['canopen.bus.interface'] = interface
+        options['canopen.bus.interface'] = 'option --interface'
+    if channel:
+        params['canopen.bus.channel'] = channel
+        options['canopen.bus.channel'] = 'option --channel'
+    params['canopen.simulator.in_process'] = False  # this process is the simulator
+    return params, bus_origin(params, params_files, options)
 
 
 def _control_loop(sim: DriveSimulator, path: str) -> None:
@@ -413,30 +466,22 @@ def main(argv=None) -> int:
     import signal
     import sys
 
-    from smc_stewart.core.params import ConfigError, load_params, require_int
+    from smc_stewart.core.params import ConfigError, require_int
 
     args = _parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format='%(message)s')
     logging.getLogger('canopen').setLevel(logging.WARNING)  # its INFO is per-object chatter
     try:
-        params = load_params(('system', 'limb', 'bridge', 'canopen'), args.params)
-        if args.interface:
-            params['canopen.bus.interface'] = args.interface
-            if args.interface == 'udp_multicast' and not args.channel:
-                params['canopen.bus.channel'] = UDP_DEFAULT_GROUP
-        if args.channel:
-            params['canopen.bus.channel'] = args.channel
-        params['canopen.simulator.in_process'] = False
+        params, origin = simulator_params(args.params, args.interface, args.channel)
         seed = args.seed if args.seed is not None else require_int(params, 'sim.seed', 0)
-        sim = DriveSimulator(params, seed=seed)
+        sim = DriveSimulator(params, seed=seed, bus_origin=origin)
     except ConfigError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     layout = sim.layout
     LOG.info(
-        'drive simulator on %s %r: drives %s, I/O %s',
-        layout.interface,
-        layout.channel,
+        'drive simulator on %s: drives %s, I/O %s',
+        layout.describe_bus(),
         layout.drive_ids.tolist(),
         sorted(set(layout.io_ids.tolist())),
     )
@@ -454,8 +499,6 @@ def main(argv=None) -> int:
     LOG.info('drive simulator stopped after %d SYNCs', sim.sync_count)
     return 0
 
-
-UDP_DEFAULT_GROUP = '239.74.163.2'  # python-can's IPv4 default group; TTL 0 keeps it local
 
 if __name__ == '__main__':
     raise SystemExit(main())
