@@ -10,10 +10,15 @@
       stale_limit_periods: 20
     lockstep:
       # Wall-clock seconds to wait for the six commands of a tick before advancing without
-      # them: a missing limb then ages by one period per timeout, and the watchdog holds all
-      # limbs. Messages are reliable (no loss between matched endpoints), so this only acts
-      # when a controller is dead or hung.
+      # them. A limb that timed out is not waited for again until it sends: it ages by one
+      # period per tick, so a dead controller costs one timeout and the watchdog holds all
+      # limbs stale_limit_periods ticks later. Messages are reliable (no loss between
+      # matched endpoints), so this only acts when a controller is dead or hung.
       timeout_s: 0.5
+      # Wall-clock seconds the first tick waits for every limb controller to be there (its
+      # command publisher matched; separate processes take seconds to start); then the
+      # clock starts without the missing ones, named.
+      startup_timeout_s: 60.0
       # Start ticking at once (true), or only when /bridge/start (std_srvs/Trigger) is
       # called, e.g. after a recorder has subscribed to every topic.
       autostart: true

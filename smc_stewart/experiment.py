@@ -370,14 +370,20 @@ def run_demo(
             f'scenario {scenario.end_s:.2f} s'
         )
         needed = [t for t in topics if t != DIAGNOSTICS]
-        if not driver.spin_until(
-            lambda: driver.graph_ready(realtime) and driver.recorder_ready(needed),
-            scenario.startup_timeout_s,
-        ):
-            dead = {**graph.exited(), **recorder_proc.exited()}
+
+        def ready() -> bool:
+            return driver.graph_ready(realtime) and driver.recorder_ready(needed)
+
+        def exited() -> dict[str, int]:
+            return {**graph.exited(), **recorder_proc.exited()}
+
+        driver.spin_until(lambda: bool(exited()) or ready(), scenario.startup_timeout_s)
+        if exited():  # a node refused its parameters or failed at start: say why, at once
+            report = graph.exit_report() + recorder_proc.exit_report()
+            raise RuntimeError('\n'.join([*report, f'(logs in {logs})']))
+        if not ready():
             raise RuntimeError(
-                f'graph not ready within {scenario.startup_timeout_s:g} s'
-                + (f'; exited: {dead} (logs in {logs})' if dead else f' (logs in {logs})')
+                f'graph not ready within {scenario.startup_timeout_s:g} s (logs in {logs})'
             )
         if realtime:
             if not driver.spin_until(lambda: driver.bridge.get('state') == 'running', 30.0):

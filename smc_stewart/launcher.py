@@ -73,11 +73,14 @@ def recorder_spec(
     params_files: Sequence[str | os.PathLike],
     bag_dir: str | os.PathLike,
     topics: Sequence[str] = (),
+    lockstep: bool = False,
 ) -> ProcessSpec:
     """``smc-stewart record`` into ``bag_dir`` as a process of the graph (``topics`` empty:
-    every topic, also those that appear later)."""
+    every topic, also those that appear later; ``lockstep``: on the graph's ``/clock``)."""
     args = [a for f in params_files for a in ('--params-file', str(Path(f).resolve()))]
     args += ['-p', f'output_dir:={bag_dir}']
+    if lockstep:
+        args += ['-p', 'use_sim_time:=true']
     if topics:
         args += ['-p', 'topics:=[' + ', '.join(f"'{t}'" for t in topics) + ']']
     return ProcessSpec('recorder', 'smc_stewart.nodes.recorder', args)
@@ -94,7 +97,8 @@ def graph_specs(
     intra_process: bool | None = None,
     record: tuple[str | os.PathLike, Sequence[str]] | None = None,
 ) -> list[ProcessSpec]:
-    """The processes of the whole graph, bridge first.
+    """The processes of the whole graph, bridge first, once every parameter they would be
+    given has passed :func:`check_graph_params` (else its ConfigError).
 
     ``intra_process`` (composed only): hand messages between the nodes directly (True), send
     them through DDS (False), or leave it to ``SMC_STEWART_INTRA_PROCESS`` (None: on).
@@ -105,6 +109,7 @@ def graph_specs(
         raise ValueError('intra_process applies to the composed graph only')
     if record is not None and not composed:
         raise ValueError('record applies to the composed graph only')
+    check_graph_params(params_files, lockstep, backend, mode, bridge_params)
     common: list[str] = []
     for path in params_files:
         common += ['--params-file', str(Path(path).resolve())]
@@ -150,6 +155,92 @@ def graph_specs(
     return specs
 
 
+def check_graph_params(
+    params_files: Sequence[str | os.PathLike] = (),
+    lockstep: bool = False,
+    backend: str | None = None,
+    mode: str | None = None,
+    bridge_params: Sequence[str] = (),
+) -> None:
+    """Check, in this process and before anything starts, every parameter the graph of
+    :func:`graph_specs` (same arguments) would be given: each file's keys
+    (:func:`~smc_stewart.core.parameter_check.check_param_files`), then every node's values
+    as that node validates them at start (:data:`~smc_stewart.core.node_params.VALIDATORS`)
+    and the back-end's. A :class:`~smc_stewart.core.params.ConfigError` names the node, the
+    key and the value: what the node itself would have said, a second after the verb starts
+    instead of when the node exits.
+    """
+    from smc_stewart.core.node_params import VALIDATORS
+    from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES, check_parameter_names
+    from smc_stewart.core.params import ConfigError, load_params
+
+    overrides: dict[str, object] = {'use_sim_time': bool(lockstep)}
+    bridge_overrides = dict(_assignments(bridge_params))
+    unknown = check_parameter_names(bridge_overrides, 'bridge parameter')
+    if unknown:
+        raise ConfigError('; '.join(map(str, unknown)))
+    if backend:
+        bridge_overrides['backend'] = backend
+    nodes = [('bridge', 'bridge'), ('trajectory', 'trajectory')]
+    nodes += [('limb_controller', f'limb_controller_{limb}') for limb in LIMB_NUMBERS]
+    for kind, name in nodes:
+        params = load_params(NODE_DEFAULT_FILES[kind], params_files, node_name=name)
+        params.update(overrides)
+        if kind == 'bridge':
+            params.update(bridge_overrides)
+        if kind == 'limb_controller':
+            params['limb'] = int(name.rsplit('_', 1)[1])
+            if mode:
+                params['mode'] = mode
+        try:
+            VALIDATORS[kind](params)
+            if kind == 'bridge':
+                _check_backend(params)
+        except ConfigError as exc:
+            raise ConfigError(f'{name}: {exc}') from None
+        if kind == 'limb_controller' and not _per_limb_values(params_files):
+            break  # the six controllers read the same values: one check is every check
+
+
+def _per_limb_values(params_files: Sequence[str | os.PathLike]) -> bool:
+    """Whether a file has a section for one limb controller (the six then differ)."""
+    import yaml
+
+    for path in params_files:
+        doc = yaml.safe_load(Path(path).read_text()) or {}
+        if any(str(section).lstrip('/').startswith('limb_controller') for section in doc):
+            return True
+    return False
+
+
+def _assignments(assignments: Sequence[str]) -> list[tuple[str, object]]:
+    """``NAME:=VALUE`` pairs of a ROS command line, the value read as YAML (as rcl does)."""
+    import yaml
+
+    pairs = []
+    for text in assignments:
+        name, _, value = text.partition(':=')
+        pairs.append((name, yaml.safe_load(value)))
+    return pairs
+
+
+def _check_backend(params: dict) -> None:
+    """The back-end's parameters, as the back-end reads them at start (without opening a
+    bus or compiling a kernel)."""
+    from smc_stewart.core.params import require_float, require_int
+
+    if params.get('backend') == 'canopen':
+        from smc_stewart.hardware.canopen_layout import CanopenLayout, with_canopen_defaults
+
+        CanopenLayout(with_canopen_defaults(params))
+        return
+    from smc_stewart.core.dual_stage_limb import DualStageLimbPlant
+
+    seed = require_int(params, 'sim.seed', 0, min_value=0)
+    require_float(params, 'sim.payload_kg', 0.0, min_value=0.0)
+    DualStageLimbPlant.from_params(params, n_limbs=len(LIMB_NUMBERS), seed=seed)
+
+
 class GraphProcesses:
     """The running graph: start, watch, stop (bridge first)."""
 
@@ -178,6 +269,27 @@ class GraphProcesses:
                 preexec_fn=preexec,  # no library loads in the child: _parent_death_signal
             )
             LOG.info('started %s (pid %d)', spec.name, self.procs[spec.name].pid)
+
+    def last_lines(self, name: str, n: int = 12) -> list[str]:
+        """The last ``n`` lines process ``name`` wrote (with a log directory; else none:
+        its output went to this process's terminal)."""
+        if self.log_dir is None:
+            return []
+        path = self.log_dir / f'{name}.log'
+        try:
+            text = path.read_text(errors='replace')
+        except OSError:
+            return []
+        return text.splitlines()[-n:]
+
+    def exit_report(self) -> list[str]:
+        """Each process that has ended, its exit code and the last lines it wrote (its own
+        error: exit code 2 is a refused configuration)."""
+        lines = []
+        for name, code in self.exited().items():
+            lines.append(f'{name} exited with code {code}')
+            lines += [f'  {name}: {line}' for line in self.last_lines(name)]
+        return lines
 
     def exited(self) -> dict[str, int]:
         """Processes that have ended, with their exit codes."""

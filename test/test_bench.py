@@ -85,11 +85,13 @@ def test_bench_rate_refuses_a_rate_the_gains_are_not_designed_for(ros_processes,
         '-m', 'smc_stewart.cli', 'bench', 'rate', '--rate', '200', '--duration', '1',
         '--work-dir', str(tmp_path), name='bench_rate',
     )  # fmt: skip
-    assert proc.wait(300) == 1, proc.describe()
-    assert 'exited at start' in proc.stderr()
-    log = (tmp_path / 'logs' / 'graph.log').read_text()  # the composed graph's process
-    assert 'unstable at rate_hz = 200' in log
-    assert 'smc-stewart design --rate 200 --synthesize' in log  # how to get gains for it
+    # Refused in bench's own process, as the controllers would refuse them, before any start.
+    assert proc.wait(300) == 2, proc.describe()
+    assert 'bench rate: limb_controller_1: configured gains are unstable at rate_hz = 200' in (
+        proc.stderr()
+    )
+    assert 'smc-stewart design --rate 200 --synthesize' in proc.stderr()  # how to get gains
+    assert not (tmp_path / 'logs').exists()  # no process of the graph was started
 
 
 CONTRACT_KEYS = ('rate_hz', 'ticks', 'on_time_ratio', 'period_jitter_p99_us',

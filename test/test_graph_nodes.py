@@ -9,6 +9,7 @@ import json
 import os
 import re
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -20,15 +21,17 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 PROBE = str(Path(__file__).parent / 'ros_scripts' / 'probe.py')
 HOME_M = np.array([0.0, 0.0, 0.300])
 STALE_LIMIT = 5  # periods, set below for the test graph
+# What rcl prints for a line logged once the context is shut down, if it still goes to rosout.
+ROSOUT_FAILURE = 'Failed to publish log message to rosout'
 
 
-def _params(tmp_path) -> Path:
+def _params(tmp_path, timeout_s: float = 0.1) -> Path:
     path = tmp_path / 'test_graph.yaml'
     path.write_text(
         '/**:\n  ros__parameters:\n'
         '    watchdog:\n'
         f'      stale_limit_periods: {STALE_LIMIT}\n'
-        '    lockstep:\n      timeout_s: 0.1\n'
+        f'    lockstep:\n      timeout_s: {timeout_s}\n'
         '    diagnostics_period_s: 0.2\n'
     )
     return path
@@ -88,8 +91,9 @@ def _alive(pid: int) -> bool:
 
 
 def test_bad_setpoints_are_refused_and_the_platform_stays(graph, ros_processes):
+    # A NaN never leaves send-pose (exit 2, test_cli_kinematics); the trajectory's own NaN
+    # check is test_motion_planner's.
     cases = [
-        (['nan', '0', '0.3', '0', '0', '0'], 'not finite'),
         (['0', '0', '0.3', '--quat', '0', '0', '0', '2'], 'norm'),
         (['0', '0', '0.3', '0', '0', '0', '--frame', 'world'], "frame_id is 'world'"),
         (['0', '0', '0.3', '0', '0', '0', '--frame', ''], 'frame_id is empty'),
@@ -121,12 +125,44 @@ def test_valid_setpoint_is_accepted_and_tracked(graph, ros_processes):
     assert wait_for(arrived, 120.0, interval_s=0.5), graph.describe()
 
 
+def _separate_graph(ros_processes, params: Path) -> dict:
+    """The lockstep graph with one process per node, started here rather than by ``launch``
+    (which stops the whole graph when one of its processes exits): the bridge first, the
+    rest once it waits for them, so every controller comes late (as separate processes,
+    seconds to start, always are)."""
+    from smc_stewart.launcher import graph_specs
+
+    specs = graph_specs([params], lockstep=True, composed=False)
+    bridge = ros_processes.start(specs[0].command(), name='bridge')
+    assert wait_for(
+        lambda: 'waiting for limb controllers' in bridge.stderr() or not bridge.running(), 60.0
+    ), bridge.describe()
+    procs = {'bridge': bridge}
+    for spec in specs[1:]:
+        procs[spec.name] = ros_processes.start(spec.command(), name=spec.name)
+    return procs
+
+
+def _log_time(line_pattern: str, text: str) -> float:
+    """The stamp (s, system clock) of the first log line matching ``line_pattern``."""
+    found = re.search(r'\[(\d+\.\d+)\] ' + line_pattern, text)
+    assert found, text[-4000:]
+    return float(found.group(1))
+
+
 def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
-    graph = _launch(ros_processes, tmp_path, '--separate')  # a controller process to kill
-    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], graph.describe()
-    pids = _pids(graph)
-    victim = pids['limb_controller_3']
-    os.kill(victim, signal.SIGKILL)
+    # A timeout long enough to tell the policies apart: a silent limb used to cost it at
+    # every tick (STALE_LIMIT + 1 timeouts to the hold); now once.
+    timeout_s = 1.0
+    graph = _separate_graph(ros_processes, _params(tmp_path, timeout_s))
+    bridge_proc = graph['bridge']
+    assert _probe(ros_processes, 'running', '90', timeout=120)['ok'], bridge_proc.describe()
+    # The clock waited for the controllers (one line), and no tick was advanced past them.
+    startup = bridge_proc.stderr()
+    assert startup.count('waiting for limb controllers') == 1, startup
+    assert 'advancing without them' not in startup, startup
+    killed_at = time.time()
+    os.kill(graph['limb_controller_3'].pid, signal.SIGKILL)
     hold = _probe(ros_processes, 'wait-hold', '60', timeout=90)
     assert hold['ok'], hold
     bridge = hold['bridge']
@@ -140,6 +176,12 @@ def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
     ages = json.loads(bridge['command_age_periods'])
     assert max(ages[:2] + ages[3:]) < STALE_LIMIT, ages
     assert not re.search(r'limb [12456] \(', bridge['_message']), bridge['_message']
+    assert 3 in json.loads(bridge['lockstep_not_waited_for']), bridge
+    # ... and about one timeout after the kill (the wall clock is noisy here: bound loosely).
+    log = bridge_proc.stderr()
+    held_at = _log_time(r'\[bridge\]: SAFE HOLD: .*limb 3', log)
+    assert held_at - killed_at < 5.0, log[-4000:]
+    assert re.search(r'no command from limb\(s\) \[3\] within 1 s; advancing without them', log)
     # Every limb holds, not only the dead one: motor currents all zero.
     effort = np.array(hold['effort']).reshape(6, 2)
     assert np.all(effort[:, 0] == 0.0)
@@ -160,6 +202,13 @@ def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
     np.testing.assert_allclose(after, before, atol=1e-6)
     rc, text = _send(ros_processes, '1e-5', '0', '0.3', '0', '0', '0')
     assert rc == 0, text
+    # Ctrl-C (by PID), bridge first: its last line says so, and no node process complains
+    # that its shutdown lines could not go to /rosout (the context was shut down first).
+    for proc in graph.values():
+        proc.stop()
+    assert 'all limbs held' in bridge_proc.stderr_path.read_text()
+    for proc in graph.values():
+        assert ROSOUT_FAILURE not in proc.stderr_path.read_text(), proc.name
 
 
 @pytest.mark.parametrize(
@@ -177,6 +226,8 @@ def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, flags):
     assert wait_for(lambda: not any(_alive(p) for p in pids.values()), 10.0), pids
     log = (tmp_path / 'logs' / ('graph.log' if composed else 'bridge.log')).read_text()
     assert 'all limbs held' in log
+    for path in (tmp_path / 'logs').glob('*.log'):
+        assert ROSOUT_FAILURE not in path.read_text(), path.name
 
 
 def test_launch_records_while_it_runs(ros_processes, tmp_path):

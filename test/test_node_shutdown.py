@@ -28,7 +28,12 @@ def test_a_stop_signal_ends_the_process_with_exit_code_0(ros_processes, first):
     proc.send(first)
     assert proc.wait(10) == 0, proc.describe()
     assert proc.stdout().splitlines()[-2:] == ['cleanup started', 'cleanup done']
-    assert 'Traceback' not in proc.stderr(), proc.describe()
+    stderr = proc.stderr()
+    assert 'Traceback' not in stderr, proc.describe()
+    # The signal shut the context down before the cleanup: its log line still reaches
+    # stderr, without rcl's complaint that it could not go to /rosout.
+    assert 'cleanup logged' in stderr, proc.describe()
+    assert 'Failed to publish log message to rosout' not in stderr, proc.describe()
 
 
 @pytest.mark.parametrize('second', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])

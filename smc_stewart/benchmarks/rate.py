@@ -174,10 +174,8 @@ class GraphMonitor:
             lambda: self.bridge.get('state') in ('running', 'holding') or bool(graph.exited()),
         )
         if graph.exited():
-            raise RuntimeError(
-                f'graph process(es) exited at start: {graph.exited()} (exit code 2 is a refused '
-                f'configuration, e.g. gains unstable at {rate_hz:g} Hz; logs in {logs})'
-            )
+            report = '\n'.join(graph.exit_report())
+            raise RuntimeError(f'graph process(es) exited at start:\n{report}\n(logs in {logs})')
         if not running:
             raise RuntimeError(
                 f'graph not running within {timeout_s:g} s '

@@ -202,6 +202,7 @@ def _resolve_rate(args: argparse.Namespace, verb: str) -> bool:
 
 def run_rate(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.rate import run_rate_benchmark, run_rate_sweep
+    from smc_stewart.core.params import ConfigError
 
     composed = not args.separate
     if not _resolve_rate(args, 'bench rate'):
@@ -250,6 +251,9 @@ def run_rate(args: argparse.Namespace) -> int:
                 args.rate, args.duration, composed, args.params, work,
                 intra_process=intra, record=args.record,
             )  # fmt: skip
+    except ConfigError as exc:  # a parameter the graph would refuse: nothing started
+        print(f'bench rate: {exc}', file=sys.stderr)
+        return 2
     except RuntimeError as exc:
         print(f'bench rate: {exc}', file=sys.stderr)
         return 1
@@ -305,6 +309,7 @@ def run_tracking(args: argparse.Namespace) -> int:
 
 def run_soak(args: argparse.Namespace) -> int:
     from smc_stewart.benchmarks.soak import run_soak_benchmark
+    from smc_stewart.core.params import ConfigError
 
     if not _resolve_rate(args, 'bench soak'):
         return 2
@@ -329,7 +334,7 @@ def run_soak(args: argparse.Namespace) -> int:
         args.minutes, args.rate, not args.separate, args.params, work,
         warmup_s=args.warmup, sample_period_s=args.sample_period,
         record=not args.no_record, progress=progress,
-    ), {RuntimeError: 1})  # fmt: skip
+    ), {ConfigError: 2, RuntimeError: 1})  # fmt: skip
 
 
 def run_kinematics(args: argparse.Namespace) -> int:

@@ -8,7 +8,13 @@ import sys
 import time
 from pathlib import Path
 
+from smc_stewart.core.watchdog import WatchdogState
+from smc_stewart.interfaces import LIMB_NUMBERS
+
 STATUS_PERIOD_S = 2.0  # seconds between status lines of `launch`
+EXIT_POLL_S = 0.25  # seconds between checks that every process of the graph still runs
+# A node whose newest /diagnostics report is older than this (s) is shown as silent.
+STATUS_STALE_S = 3.0
 
 
 def register(subparsers) -> None:
@@ -42,7 +48,8 @@ def register(subparsers) -> None:
         'send-pose',
         help='publish one pose setpoint and wait for acceptance',
         description='Publish one setpoint on /platform/pose_setpoint; exit 0 when accepted, '
-        '1 with the reason when rejected, 3 when no trajectory node answers.',
+        '1 with the reason when rejected, 2 when the arguments are not a pose, 3 when no '
+        'trajectory node answers.',
     )
     send_pose.add_arguments(sp)
     sp.set_defaults(func=lambda args: send_pose.send(args, _ros_args(args)))
@@ -50,7 +57,7 @@ def register(subparsers) -> None:
 
 def add_graph_arguments(parser: argparse.ArgumentParser, lockstep_option: bool = True) -> None:
     """Options shared by the verbs that start the graph (launch, demo)."""
-    from smc_stewart.core.dual_stage import MODE_NAMES
+    from smc_stewart.core.dual_stage import MODE_NAMES, mode_help
 
     add_deployment_arguments(parser)
     parser.add_argument(
@@ -58,7 +65,7 @@ def add_graph_arguments(parser: argparse.ArgumentParser, lockstep_option: bool =
         help='ROS 2 parameter YAML overriding the defaults (repeatable)',
     )  # fmt: skip
     parser.add_argument('--backend', choices=('sim', 'canopen'), help='bridge back-end')
-    parser.add_argument('--mode', choices=MODE_NAMES, help='limb controller mode')
+    parser.add_argument('--mode', choices=MODE_NAMES, help=mode_help())
     if lockstep_option:
         parser.add_argument(
             '--lockstep', action='store_true',
@@ -97,38 +104,31 @@ def _ros_args(args: argparse.Namespace) -> list[str]:
     return list(getattr(args, 'ros_args', []) or [])
 
 
-def _check_params(paths) -> None:
-    from smc_stewart.core.params import load_param_file
-
-    for path in paths:
-        load_param_file(path)  # ConfigError names the file and the problem
-
-
 def run_launch(args: argparse.Namespace) -> int:
     from smc_stewart.core.params import ConfigError
     from smc_stewart.launcher import GraphProcesses, graph_specs, recorder_spec
 
-    try:
-        _check_params(args.params)
-    except ConfigError as exc:
-        print(f'launch: {exc}', file=sys.stderr)
-        return 2
     if args.record_topic and args.record is None:
         print('launch: --record-topic needs --record DIR', file=sys.stderr)
         return 2
     composed, intra = deployment(args)
     record = None if args.record is None else (args.record.resolve(), args.record_topic)
-    specs = graph_specs(
-        args.params,
-        lockstep=args.lockstep,
-        backend=args.backend,
-        mode=args.mode,
-        composed=composed,
-        intra_process=intra,
-        record=record if composed else None,
-    )
+    try:  # every parameter checked here first, as each node would (names node, key, value)
+        specs = graph_specs(
+            args.params,
+            lockstep=args.lockstep,
+            backend=args.backend,
+            mode=args.mode,
+            composed=composed,
+            intra_process=intra,
+            record=record if composed else None,
+        )
+    except ConfigError as exc:
+        print(f'launch: {exc}', file=sys.stderr)
+        return 2
     if record is not None and not composed:
-        specs.insert(0, recorder_spec(args.params, *record))  # recording before the first tick
+        # Recording from before the first tick, on the graph's clock.
+        specs.insert(0, recorder_spec(args.params, *record, lockstep=args.lockstep))
     graph = GraphProcesses(specs, log_dir=args.log_dir)
     stop = {'why': ''}
 
@@ -142,20 +142,21 @@ def run_launch(args: argparse.Namespace) -> int:
     monitor = _StatusMonitor(_ros_args(args))
     code = 0
     started = time.monotonic()
+    next_line = started + STATUS_PERIOD_S
     try:
         while not stop['why']:
-            monitor.spin(STATUS_PERIOD_S)
+            monitor.spin(EXIT_POLL_S)
             exited = graph.exited()
-            if exited:
-                for name, rc in exited.items():
-                    print(f'{name} exited with code {rc}', file=sys.stderr)
-                if any(n in ('bridge', 'graph') for n in exited) or all(
-                    n in exited for n in graph.procs
-                ):
-                    code = 1
-                    break
-            print(monitor.line(), file=sys.stderr)
-            if args.duration is not None and time.monotonic() - started >= args.duration:
+            if exited:  # the graph is incomplete: stop it (bridge first) and say which ended
+                print('\n'.join(graph.exit_report()), file=sys.stderr)
+                stop['why'] = 'a process exited'
+                code = 1
+                break
+            now = time.monotonic()
+            if now >= next_line:
+                print(monitor.line(), file=sys.stderr)
+                next_line = now + STATUS_PERIOD_S
+            if args.duration is not None and now - started >= args.duration:
                 break
     finally:
         monitor.close()
@@ -167,8 +168,62 @@ def run_launch(args: argparse.Namespace) -> int:
     return code
 
 
+class StatusBoard:
+    """The graph's state condensed into one line, from the newest report of each node.
+
+    A node whose newest report is older than :data:`STATUS_STALE_S` counts as silent (a
+    process that exited, a hung node), so the line never shows a controller as running
+    after it stopped reporting; limbs the bridge holds are said to be held.
+    """
+
+    LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+    def __init__(self) -> None:
+        self._status: dict[str, tuple[int, str, dict, float]] = {}
+
+    def update(self, name: str, level: int, message: str, values: dict, now_s: float) -> None:
+        """The report of node ``name`` received at ``now_s`` (monotonic s)."""
+        self._status[name] = (level, message, values, now_s)
+
+    def line(self, now_s: float) -> str:
+        parts = []
+        bridge = self._status.get('bridge')
+        held = False
+        if bridge is None:
+            parts.append('bridge: no diagnostics yet')
+        else:
+            level, message, values, seen_s = bridge
+            held = values.get('state') == WatchdogState.HOLDING
+            text = f'bridge {self.LEVELS.get(level, level)} {message} tick {values.get("tick")}'
+            if now_s - seen_s > STATUS_STALE_S:
+                text = f'bridge silent for {now_s - seen_s:.0f} s (last: {text})'
+            parts.append(text)
+        running, problems = 0, []
+        for limb in LIMB_NUMBERS:
+            name = f'limb_controller_{limb}'
+            status = self._status.get(name)
+            if status is None:
+                problems.append(f'{limb}: no report')
+            elif now_s - status[3] > STATUS_STALE_S:
+                problems.append(f'{limb}: silent for {now_s - status[3]:.0f} s')
+            elif status[0] != 0:
+                problems.append(f'{limb}: {self.LEVELS.get(status[0], status[0])} {status[1]}')
+            else:
+                running += 1
+        text = f'controllers running {running}/{len(LIMB_NUMBERS)}'
+        if problems:
+            text += ' (' + ', '.join(problems) + ')'
+        if held:
+            text += ', limbs held by the bridge'
+        parts.append(text)
+        traj = self._status.get('trajectory')
+        if traj:
+            parts.append(f'trajectory {traj[1]}')
+        return ' | '.join(parts)
+
+
 class _StatusMonitor:
-    """Listens to /diagnostics and condenses the graph's state into one line."""
+    """Listens to /diagnostics and keeps a :class:`StatusBoard`."""
 
     def __init__(self, ros_args: list[str]) -> None:
         import rclpy
@@ -181,13 +236,14 @@ class _StatusMonitor:
         rclpy.init(args=['smc_stewart_launch', *ros_args],
                    signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
         self._node = rclpy.create_node('smc_stewart_launch_monitor')
-        self._status: dict[str, tuple[int, str, dict]] = {}
+        self.board = StatusBoard()
         self._node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diag, 50)
 
     def _on_diag(self, msg) -> None:
+        now_s = time.monotonic()
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            self._status[status.name] = (status.level[0], status.message, values)
+            self.board.update(status.name, status.level[0], status.message, values, now_s)
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
@@ -195,23 +251,7 @@ class _StatusMonitor:
             self._rclpy.spin_once(self._node, timeout_sec=0.05)
 
     def line(self) -> str:
-        names = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
-        bridge = self._status.get('bridge')
-        parts = []
-        if bridge:
-            level, message, values = bridge
-            parts.append(f'bridge {names.get(level, level)} {message} tick {values.get("tick")}')
-        else:
-            parts.append('bridge: no diagnostics yet')
-        ok = sum(
-            1 for name, (lvl, _, _) in self._status.items()
-            if name.startswith('limb_controller_') and lvl == 0
-        )  # fmt: skip
-        parts.append(f'controllers OK {ok}/6')
-        traj = self._status.get('trajectory')
-        if traj:
-            parts.append(f'trajectory {traj[1]}')
-        return ' | '.join(parts)
+        return self.board.line(time.monotonic())
 
     def close(self) -> None:
         self._node.destroy_node()

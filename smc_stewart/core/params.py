@@ -133,11 +133,20 @@ def load_params(
     overrides: Iterable[str | os.PathLike] = (),
     node_name: str | None = None,
 ) -> dict[str, Any]:
-    """Defaults from ``config/<name>.yaml`` for each name, then each override file on top."""
+    """Defaults from ``config/<name>.yaml`` for each name, then each override file on top.
+
+    The override files are checked first: a key that no node of the graph declares is refused
+    (:func:`smc_stewart.core.parameter_check.check_param_files`: file, line, nearest key).
+    """
     params: dict[str, Any] = {}
     base = config_dir()
     for name in names:
         params.update(load_param_file(base / f'{name}.yaml', node_name))
+    overrides = list(overrides)
+    if overrides:
+        from smc_stewart.core.parameter_check import check_param_files
+
+        check_param_files(overrides)
     for extra in overrides:
         params.update(load_param_file(extra, node_name))
     return params

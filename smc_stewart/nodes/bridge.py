@@ -11,7 +11,9 @@ is thus applied from tick k+1 (one period of transport delay).
 Timing: real time ticks on a steady-clock timer at ``rate_hz``, samples stamped on the grid of
 whole periods of the node clock (``_stamp_ns``). Lockstep (``use_sim_time``)
 owns ``/clock``: tick k+1 happens only when the six commands for tick k arrived (or after the
-bounded wait ``lockstep.timeout_s``), so a run is reproducible whatever the machine load.
+bounded wait ``lockstep.timeout_s``), so a run is reproducible whatever the machine load; the
+clock starts once every limb controller is there, and a limb that timed out is not waited
+for again until it sends (:class:`~smc_stewart.core.lockstep.LockstepGate`).
 A real-time loop that cannot hold its rate (on-time share of a second below 0.99) says so in
 one ERROR naming the measured ratio and the CPU per tick
 (:class:`~smc_stewart.core.loop_timing.OverloadMonitor`), besides the watchdog's hold.
@@ -40,15 +42,15 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from smc_stewart.core import compiled
+from smc_stewart.core.bridge_settings import BridgeSettings
 from smc_stewart.core.geometry import PlatformGeometry
 from smc_stewart.core.kinematics import ForwardKinematicsError, PoseTracker
+from smc_stewart.core.lockstep import LockstepGate
 from smc_stewart.core.loop_timing import OverloadMonitor, PeriodMonitor, SampleWindow
+from smc_stewart.core.node_params import validate_bridge
+from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES, params_files_in_ros_args
 from smc_stewart.core.params import (
     ConfigError,
-    require_bool,
-    require_float,
-    require_int,
-    require_str,
 )
 from smc_stewart.core.plant_loop import PlantLoop, Transition
 from smc_stewart.core.watchdog import WatchdogState
@@ -60,34 +62,14 @@ from smc_stewart.nodes.common import (
     declare_params,
     parse_node_args,
     poll_sim_clock,
+    ros_argv,
     run_nodes,
 )
 from smc_stewart.nodes.markers import platform_markers
 from smc_stewart.nodes.tick_executor import set_loop_timer, set_polled, take_pending
 
-DEFAULT_FILES = ('system', 'platform', 'limb', 'bridge', 'canopen')
+DEFAULT_FILES = NODE_DEFAULT_FILES['bridge']
 OPERATOR_HOLD_REASON = 'operator'  # /bridge/hold: the reason of the latched hold
-
-
-class BridgeSettings:
-    """Validated bridge parameters (everything else belongs to the back-end)."""
-
-    def __init__(self, params: dict) -> None:
-        self.rate_hz = require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
-        self.period_ns = int(round(NS_PER_S / self.rate_hz))
-        self.backend = require_str(params, 'backend', choices=('sim', 'canopen'))
-        self.stale_limit = require_int(
-            params, 'watchdog.stale_limit_periods', min_value=1, max_value=10000
-        )
-        self.timeout_s = require_float(params, 'lockstep.timeout_s', min_value=0.001)
-        self.diagnostics_period_s = require_float(params, 'diagnostics_period_s', min_value=0.01)
-        self.markers_period_s = require_float(params, 'markers_period_s', min_value=0.0)
-        self.timing_window = require_int(
-            params, 'timing_window_periods', min_value=16, max_value=10_000_000
-        )
-        self.autostart = require_bool(params, 'lockstep.autostart')
-        end_s = require_float(params, 'lockstep.end_s', min_value=0.0)
-        self.end_tick = int(round(end_s * self.rate_hz)) if end_s > 0 else None
 
 
 def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
@@ -98,12 +80,15 @@ def make_backend(params: dict, geometry: PlatformGeometry, kind: str):
         return SimBackend(params, geometry)
     try:
         from smc_stewart.hardware.canopen_backend import CanopenBackend
+        from smc_stewart.hardware.canopen_layout import bus_origin
     except ImportError as exc:
         raise ConfigError(
             "parameter 'backend' = 'canopen': the CANopen back-end is not available in this "
             f'version ({exc})'
         ) from exc
-    return CanopenBackend(params, geometry)
+    # The messages about the bus name the file (or default) each bus key came from.
+    origin = bus_origin(params, params_files_in_ros_args(ros_argv()))
+    return CanopenBackend(params, geometry, bus_origin=origin)
 
 
 class BridgeNode(GraphNode):
@@ -115,7 +100,7 @@ class BridgeNode(GraphNode):
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
         super().__init__('bridge', **kwargs)
-        params = declare_params(self, DEFAULT_FILES, self._validate)
+        params = declare_params(self, DEFAULT_FILES, validate_bridge)
         self._settings = BridgeSettings(params)
         s = self._settings
         self._geometry = PlatformGeometry.from_params(params)
@@ -136,9 +121,9 @@ class BridgeNode(GraphNode):
         self._watchdog = self._loop.watchdog
         self._tick_sent_ns: dict[int, int] = {}  # system clock at each tick, for latencies
         self._unreadable = 0
-        self._lockstep_timeouts = 0
         self._finished = False
-        self._last_state_mono = time.monotonic()
+        # Lockstep: when the next tick may come (the start-up and per-tick waits).
+        self._gate = LockstepGate.from_params(params, n) if self._lockstep else None
         self._period = PeriodMonitor(1.0 / s.rate_hz, s.timing_window)
         self._latency_s = SampleWindow(s.timing_window, resolution=1e-6, limit=0.01)
         self._overload = OverloadMonitor(s.rate_hz, composed=composed)
@@ -203,13 +188,7 @@ class BridgeNode(GraphNode):
             f'watchdog {s.stale_limit} periods, core {implementation}'
         )
         if self._lockstep and s.autostart:
-            self._advance_tick()
-
-    @staticmethod
-    def _validate(params: dict) -> None:
-        BridgeSettings(params)
-        PlatformGeometry.from_params(params)
-        compiled.implementation(params)
+            self._gate.request_start(time.monotonic())  # the poll starts the clock
 
     # ---- the tick ------------------------------------------------------------------------
 
@@ -267,7 +246,8 @@ class BridgeNode(GraphNode):
         self._report(loop.apply())
         self._publish_state(stamp_ns, macro, tip)
         self._update_pose(stamp_ns, tip)
-        self._last_state_mono = now
+        if self._gate is not None:
+            self._gate.tick_started(now)
 
     def _next_call_ns(self, now_ns: int) -> int | None:
         """The loop timer's next call after ``now_ns`` (steady clock, ns, as
@@ -347,7 +327,17 @@ class BridgeNode(GraphNode):
         # Refused (never applied) if its stamp is unknown or it is not finite: the limb then
         # stays stale and the watchdog holds all limbs if it persists.
         tick = loop.command(index, stamp_ns, current, voltage)
-        if tick is None or tick != loop.tick or not loop.all_commanded:
+        if tick is None:
+            return
+        gate = self._gate
+        if gate is not None:
+            gate.answered(index + 1)  # a silent limb is waited for again
+        if tick != loop.tick:
+            return
+        if not loop.all_commanded:
+            # Lockstep: the limbs still missing may all be silent (not waited for).
+            if gate is not None and gate.silent and gate.complete(loop.missing()):
+                self._advance_tick()
             return
         # The last of the six answers to this tick's sample: the loop's command latency is
         # from the tick's start to its reception (by the middleware, or handed over in this
@@ -361,25 +351,53 @@ class BridgeNode(GraphNode):
 
     def _lockstep_poll(self) -> None:
         loop = self._loop
+        gate = self._gate
+        if gate.starting:
+            self._check_start()
+            return
         if loop.tick < 0 or self._finished:
             return  # not started (lockstep.autostart false, /bridge/start not yet), or ended
-        waited = time.monotonic() - self._last_state_mono
-        if waited >= self._settings.timeout_s:
-            missing = loop.missing()
-            self._lockstep_timeouts += 1
-            if self._lockstep_timeouts == 1 or self._lockstep_timeouts % 100 == 0:
-                self.get_logger().warning(
-                    f'lockstep tick {loop.tick}: no command from limb(s) {missing} within '
-                    f'{self._settings.timeout_s:g} s; advancing without them'
-                )
+        timeout = gate.overdue(time.monotonic(), loop.tick, loop.missing())
+        if timeout is not None:
+            if timeout.warning:
+                self.get_logger().warning(timeout.warning)
             self._advance_tick()
 
-    def _on_start(self, _request, response):
-        if self._loop.tick >= 0:
-            response.success, response.message = True, f'already ticking (tick {self._loop.tick})'
-        else:
+    def _controllers_present(self) -> list[bool]:
+        """Per limb: its controller is there (a publisher of its command topic matched, in
+        DDS or, composed, in this process)."""
+        manager = intra_process.manager_for(self.context)
+        return [
+            sub.get_publisher_count() > 0
+            or (manager is not None and manager.local_publishers(sub) > 0)
+            for sub in self._command_subs
+        ]
+
+    def _check_start(self) -> bool:
+        """The start-up wait at this moment; True if the clock started."""
+        check = self._gate.check_start(time.monotonic(), self._controllers_present())
+        if check.info:
+            self.get_logger().info(check.info)
+        if check.warning:
+            self.get_logger().warning(check.warning)
+        if check.due:
             self._advance_tick()
-            response.success, response.message = True, 'started'
+        return check.due
+
+    def _on_start(self, _request, response):
+        gate = self._gate
+        response.success = True
+        if self._loop.tick >= 0:
+            response.message = f'already ticking (tick {self._loop.tick})'
+        elif gate is None:
+            self._advance_tick()
+            response.message = 'started'
+        else:
+            gate.request_start(time.monotonic())
+            started = self._check_start()
+            response.message = (
+                'started' if started else 'starting once every limb controller is there'
+            )
         return response
 
     def _on_enable(self, _request, response):
@@ -443,7 +461,9 @@ class BridgeNode(GraphNode):
             'holds': wd.hold_count,
             'rejected_commands': loop.refused_commands + self._unreadable,
             'commands_deserialised_by_rclpy': sum(r.deserialised for r in self._read_command),
-            'lockstep_timeouts': self._lockstep_timeouts,
+            'lockstep_timeouts': self._gate.timeouts if self._gate is not None else 0,
+            # limbs a lockstep tick does not wait for (timed out, silent since)
+            'lockstep_not_waited_for': sorted(self._gate.silent) if self._gate else [],
             # lockstep.end_s reached, with the six commands of the last tick (or a timeout)
             'lockstep_finished': self._finished,
             'fk_failures': loop.fk_failures,

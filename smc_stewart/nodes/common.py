@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterable, Sequence
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.time_source import TimeSource
 
@@ -57,6 +58,25 @@ class GraphNode(Node):
                 self._time_source_subscription = subscription
                 set_polled(subscription)
         return subscription
+
+    def get_logger(self):
+        """The node's logger; once the context is shut down, its child ``<name>.shutdown``.
+
+        A stop signal shuts the context down from rclpy's handler before ``run_nodes``'
+        ``on_shutdown`` runs (the bridge's safe hold, the recorder's bag), and rclpy then
+        leaves ``/rosout`` logging on with the node's rosout publisher in the dead context:
+        every line logged under the node's name also printed "Failed to publish log message
+        to rosout: publisher's context is invalid". A child name has no rosout publisher of
+        its own, so its lines go to the console and the log file only, as they can.
+        """
+        logger = super().get_logger()
+        if self.context.ok():
+            return logger
+        offline = getattr(self, '_offline_logger', None)
+        if offline is None:
+            offline = get_logger(f'{logger.name}.shutdown')
+            self._offline_logger = offline
+        return offline
 
     def get_clock(self):
         """The node's clock; composed under ``use_sim_time``, first set to the newest
@@ -99,6 +119,7 @@ def declare_params(
         descriptor = ParameterDescriptor(dynamic_typing=True, read_only=False)
         node.declare_parameter(name, value, descriptor)
     params = {name: node.get_parameter(name).value for name in defaults}
+    check_overrides(node)
     validate(params)
 
     def refuse_live_change(changes) -> SetParametersResult:
@@ -113,6 +134,33 @@ def declare_params(
 
     node.add_on_set_parameters_callback(refuse_live_change)
     return params
+
+
+def check_overrides(node: Node) -> None:
+    """Refuse (:class:`ConfigError`) a parameter this process was given that no node declares
+    (call it once the node has declared its parameters).
+
+    rclpy hands a node every override of its command line (``--params-file``, ``-p``) and
+    ignores those it does not declare. The parameter files are checked by
+    :func:`~smc_stewart.core.parameter_check.check_param_files` (file, line, nearest key);
+    what is left of the node's overrides came from ``-p``. A key another node of the graph
+    declares is not refused: a ``/**`` section and ``-p`` reach every node of the process.
+    """
+    from smc_stewart.core.parameter_check import (
+        check_param_files,
+        check_parameter_names,
+        params_files_in_ros_args,
+    )
+
+    check_param_files(params_files_in_ros_args(ros_argv()))
+    declared = set(node.get_parameters_by_prefix(''))
+    # rclpy keeps the node's overrides only in this attribute (no public accessor).
+    overrides = getattr(node, '_parameter_overrides', {})
+    unknown = check_parameter_names(
+        [name for name in overrides if name not in declared], '--ros-args -p'
+    )
+    if unknown:
+        raise ConfigError('; '.join(str(u) for u in unknown))
 
 
 def poll_sim_clock(node: Node) -> Callable[[], None]:
@@ -208,9 +256,18 @@ def bounded_teardown(timeout_s: float = TEARDOWN_TIMEOUT_S):
         faulthandler.cancel_dump_traceback_later()
 
 
+_ROS_ARGV: list[str] = []  # the command line rclpy was initialised with (init_ros)
+
+
+def ros_argv() -> list[str]:
+    """The command line this process initialised rclpy with (:func:`init_ros`), else its own."""
+    return _ROS_ARGV or list(sys.argv)
+
+
 def init_ros(args: Sequence[str]) -> bool:
     """``rclpy.init(args)`` with :func:`stop_signals_shut_down_only` first; False (and the
     context shut down again) if a Ctrl-C came during the init, before rclpy's handler."""
+    _ROS_ARGV[:] = list(args)
     stop_signals_shut_down_only()
     rclpy.init(args=list(args))
     if _SIGINT_SEEN.is_set():
@@ -288,13 +345,13 @@ def run_nodes(
         executor.spin()
     except ExternalShutdownException:  # Ctrl-C / SIGTERM during the spin
         pass
+    except ConfigError as exc:  # first: a refused start (e.g. a drive that does not answer)
+        print(f'error: {exc}', file=sys.stderr)  # may also be a RuntimeError
+        code = 2
     except RuntimeError:
         if rclpy.ok():
             raise
         # SIGTERM shut the context down while a callback was publishing (RCLError): a stop.
-    except ConfigError as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        code = 2
     finally:
         if on_shutdown is not None:
             on_shutdown(nodes)

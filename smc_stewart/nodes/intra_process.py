@@ -385,6 +385,14 @@ class IntraProcessManager:
     def local_subscription(self, subscription) -> _LocalSubscription | None:
         return self._subscriptions.get(id(subscription))
 
+    def local_publishers(self, subscription) -> int:
+        """Publishers of this process that hand their messages to ``subscription`` (DDS does
+        not match them here: ``get_publisher_count`` counts only those outside)."""
+        local = self._subscriptions.get(id(subscription))
+        if local is None:
+            return 0
+        return sum(1 for pub in self._publishers.get(local.topic, ()) if local in pub.local)
+
     # ---- publishing ------------------------------------------------------------------
 
     def publish(self, pub: IntraProcessPublisher, msg) -> None:

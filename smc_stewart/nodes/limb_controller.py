@@ -24,6 +24,8 @@ from sensor_msgs.msg import JointState
 from smc_stewart.core.dual_stage import MODE_NAMES, make_limb_controller
 from smc_stewart.core.limb_loop import HOLD_RESTART_SAMPLES, LimbLoop, LimbLoopSettings
 from smc_stewart.core.loop_timing import SampleWindow
+from smc_stewart.core.node_params import validate_limb_controller
+from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES
 from smc_stewart.core.params import require_float, require_int, require_str
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import (
@@ -37,21 +39,7 @@ from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
 __all__ = ['HOLD_RESTART_SAMPLES', 'LimbControllerNode', 'main']
 
-DEFAULT_FILES = ('system', 'platform', 'limb', 'controller')
-
-
-def _validate(params: dict) -> None:
-    from smc_stewart.core import compiled
-    from smc_stewart.core.design import check_stable
-
-    require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
-    require_str(params, 'mode', choices=MODE_NAMES)
-    require_float(params, 'diagnostics_period_s', min_value=0.01)
-    settings = LimbLoopSettings.from_params(params)
-    compiled.implementation(params)
-    # Refuse gains that are unstable at this rate (UnstableGains names the loop and says how
-    # to synthesize gains for it); every mode shares the same designed loops.
-    check_stable(params, settings.rate_hz)
+DEFAULT_FILES = NODE_DEFAULT_FILES['limb_controller']
 
 
 class LimbControllerNode(GraphNode):
@@ -61,7 +49,7 @@ class LimbControllerNode(GraphNode):
         name = f'limb_controller_{limb}' if limb is not None else 'limb_controller'
         super().__init__(name, **kwargs)
         extra = {'limb': limb} if limb is not None else None
-        params = declare_params(self, DEFAULT_FILES, _validate, extra_defaults=extra)
+        params = declare_params(self, DEFAULT_FILES, validate_limb_controller, extra_defaults=extra)
         if limb is not None:
             params['limb'] = int(self.get_parameter('limb').value)
         self.limb = require_int(params, 'limb', min_value=1, max_value=m.N_LIMBS)
@@ -77,9 +65,6 @@ class LimbControllerNode(GraphNode):
         self._compute_s = SampleWindow(256)  # s, the law's samples (percentiles once a second)
 
         qos = m.CONTROL_QOS
-        self._cmd_pub = self.create_publisher(JointState, m.command_topic(self.limb), qos)
-        self._cmd_layout = m.COMMAND_LAYOUTS[self.limb]
-        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         # Per-tick inputs as raw CDR, decoded without building rclpy message objects.
         logger = self.get_logger()
         self._read_reference = m.limb_reference_reader(self.limb, logger)
@@ -89,6 +74,11 @@ class LimbControllerNode(GraphNode):
         )
         set_polled(self._ref_sub)
         self.create_subscription(JointState, m.LIMBS_STATE, self._on_state, qos, raw=True)
+        # The command publisher after the inputs: a lockstep bridge starts its clock once it
+        # sees it (core.lockstep), and the first sample must then find the subscriptions.
+        self._cmd_pub = self.create_publisher(JointState, m.command_topic(self.limb), qos)
+        self._cmd_layout = m.COMMAND_LAYOUTS[self.limb]
+        self._diag_pub = self.create_publisher(DiagnosticArray, m.DIAGNOSTICS, 10)
         # Lockstep: the node clock stamps only the diagnostics; /clock need not wake it.
         self._refresh_clock = poll_sim_clock(self)
         period = require_float(params, 'diagnostics_period_s')

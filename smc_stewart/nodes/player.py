@@ -37,7 +37,7 @@ from smc_stewart.bag.reader import BagReader
 from smc_stewart.bag.replay import PlaybackOptions, playback_schedule
 from smc_stewart.core.params import ConfigError, load_params
 from smc_stewart.interfaces import CLOCK, NS_PER_S, ns_to_sec_nanosec
-from smc_stewart.nodes.common import init_ros, parse_node_args
+from smc_stewart.nodes.common import check_overrides, init_ros, parse_node_args
 from smc_stewart.nodes.recorder import message_class
 
 __all__ = ['PlayerNode', 'main', 'run_player']
@@ -69,6 +69,7 @@ class PlayerNode(Node):
             clock=bool(self.declare_parameter('clock', False).value),
             wait_for_subscribers=bool(self.declare_parameter('wait_for_subscribers', False).value),
         )
+        check_overrides(self)
         if not bag_path:
             raise ConfigError("parameter 'bag_path' is empty: which bag should be played?")
         self._reader = BagReader(bag_path)
@@ -155,6 +156,7 @@ class PlayerNode(Node):
             # The context was shut down (SIGTERM) while a message was being published.
             self.get_logger().debug(f'playback interrupted: {exc}')
             return
+        else:
             self._wait_until_delivered()
         finally:
             self.done = True

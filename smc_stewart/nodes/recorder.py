@@ -51,7 +51,12 @@ from smc_stewart.bag.writer import WriterOptions
 from smc_stewart.core.params import ConfigError, load_params, require_bool, require_float
 from smc_stewart.core.params import require_int as _require_int
 from smc_stewart.nodes import intra_process
-from smc_stewart.nodes.common import GraphNode, bounded_teardown, parse_node_args
+from smc_stewart.nodes.common import (
+    GraphNode,
+    bounded_teardown,
+    check_overrides,
+    parse_node_args,
+)
 from smc_stewart.nodes.intra_process import DELIVERED_IN_PROCESS
 from smc_stewart.nodes.tick_executor import TickExecutor
 
@@ -108,6 +113,7 @@ class RecorderNode(GraphNode):
         output_dir = self.declare_parameter('output_dir', '').value
         topics = self.declare_parameter('topics', Parameter.Type.STRING_ARRAY).value or []
         values = _declare_bag_params(self, defaults)
+        check_overrides(self)
         options = WriterOptions.from_params(values)
         self._discovery_period_s = require_float(
             values, 'bag.discovery_period_s', min_value=0.0, min_inclusive=False

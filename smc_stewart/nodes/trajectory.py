@@ -35,19 +35,15 @@ from std_msgs.msg import Bool
 
 from smc_stewart.core.kinematics import Pose
 from smc_stewart.core.motion_planner import MotionPlanner, RejectedSetpoint
+from smc_stewart.core.node_params import validate_trajectory
+from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES
 from smc_stewart.core.params import require_float
 from smc_stewart.interfaces import NS_PER_S
 from smc_stewart.nodes import messages as m
 from smc_stewart.nodes.common import GraphNode, declare_params, parse_node_args, run_nodes
 from smc_stewart.nodes.tick_executor import set_polled, take_pending
 
-DEFAULT_FILES = ('system', 'platform', 'trajectory')
-
-
-def _validate(params: dict) -> None:
-    MotionPlanner.from_params(params)
-    require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
-    require_float(params, 'diagnostics_period_s', min_value=0.01)
+DEFAULT_FILES = NODE_DEFAULT_FILES['trajectory']
 
 
 class TrajectoryNode(GraphNode):
@@ -55,7 +51,7 @@ class TrajectoryNode(GraphNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('trajectory', **kwargs)
-        params = declare_params(self, DEFAULT_FILES, _validate)
+        params = declare_params(self, DEFAULT_FILES, validate_trajectory)
         self._planner = MotionPlanner.from_params(params)
         rate_hz = require_float(params, 'rate_hz')
         self._period_ns = int(round(NS_PER_S / rate_hz))

@@ -4,21 +4,20 @@ takes ``argv[1]`` seconds, like a bridge putting real drives in a safe hold; wit
 deadlocks there).
 
 Prints ``spinning`` once the spin runs, ``cleanup started`` / ``cleanup done`` around the
-on_shutdown; the test sends signals in between.
+on_shutdown (and logs ``cleanup logged`` through the node's logger, as the bridge logs its
+safe hold there); the test sends signals in between.
 """
 
 import sys
 import time
 
-from rclpy.node import Node
-
-from smc_stewart.nodes.common import run_nodes
+from smc_stewart.nodes.common import GraphNode, run_nodes
 
 CLEANUP_S = float(sys.argv[1])
 HANG_TEARDOWN = sys.argv[2:] == ['hang-teardown']
 
 
-class Ticking(Node):
+class Ticking(GraphNode):
     def __init__(self):
         super().__init__('slow_shutdown_node')
         self._said = False
@@ -38,6 +37,7 @@ class Ticking(Node):
 
 def _cleanup(nodes):
     print('cleanup started', flush=True)
+    nodes[0].get_logger().info('cleanup logged')
     time.sleep(CLEANUP_S)
     print('cleanup done', flush=True)
 
