@@ -171,7 +171,11 @@ def check_graph_params(
     instead of when the node exits.
     """
     from smc_stewart.core.node_params import VALIDATORS
-    from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES, check_parameter_names
+    from smc_stewart.core.parameter_check import (
+        NODE_DEFAULT_FILES,
+        check_param_files,
+        check_parameter_names,
+    )
     from smc_stewart.core.params import ConfigError, load_params
 
     overrides: dict[str, object] = {'use_sim_time': bool(lockstep)}
@@ -181,6 +185,7 @@ def check_graph_params(
         raise ConfigError('; '.join(map(str, unknown)))
     if backend:
         bridge_overrides['backend'] = backend
+    check_param_files(params_files)  # every unknown key of every file, at once
     nodes = [('bridge', 'bridge'), ('trajectory', 'trajectory')]
     nodes += [('limb_controller', f'limb_controller_{limb}') for limb in LIMB_NUMBERS]
     for kind, name in nodes:
@@ -202,15 +207,21 @@ def check_graph_params(
             break  # the six controllers read the same values: one check is every check
 
 
-def _per_limb_values(params_files: Sequence[str | os.PathLike]) -> bool:
-    """Whether a file has a section for one limb controller (the six then differ)."""
+def _node_sections(path: str | os.PathLike) -> list[str]:
+    """The node names a parameter file has sections for (besides ``/**``)."""
     import yaml
 
-    for path in params_files:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
-        if any(str(section).lstrip('/').startswith('limb_controller') for section in doc):
-            return True
-    return False
+    doc = yaml.safe_load(Path(path).read_text()) or {}
+    return [str(section).lstrip('/') for section in doc if str(section) not in ('/**', '/*', '**')]
+
+
+def _per_limb_values(params_files: Sequence[str | os.PathLike]) -> bool:
+    """Whether a file has a section for one limb controller (the six then differ)."""
+    return any(
+        section.startswith('limb_controller')
+        for path in params_files
+        for section in _node_sections(path)
+    )
 
 
 def _assignments(assignments: Sequence[str]) -> list[tuple[str, object]]:

@@ -9,6 +9,7 @@ Fixtures:
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -38,6 +39,11 @@ def pytest_configure(config):
     global _LEASE
     _LEASE = ros_harness.DomainLease()
     ros_harness.isolate_environment(_LEASE.domain_id, _LOG_DIR)
+    # The gains' stable verdicts (core.design.require_stable) of this session only: the first
+    # graph proves them, as on a fresh machine; nothing is left in the user's cache.
+    from smc_stewart.core.design import STABLE_VERDICTS_ENV
+
+    os.environ[STABLE_VERDICTS_ENV] = str(_LOG_DIR / 'cache')
 
 
 def pytest_unconfigure(config):

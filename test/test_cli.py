@@ -112,3 +112,20 @@ def test_mode_help_says_which_names_are_one_mode():
     for alias, mode in MODE_ALIASES.items():
         assert f'{alias} (= {mode})' in text
     assert all(name in text for name in MODE_NAMES)
+
+
+def test_cli_deployment_composed_is_the_default_and_separate_is_one_process_per_node():
+    from smc_stewart.commands.graph import deployment
+
+    parser = cli.build_parser()
+    for words, expected in (
+        ([], (True, None)),
+        (['--composed'], (True, None)),
+        (['--composed', '--intra-process', 'off'], (True, False)),
+        (['--separate'], (False, None)),
+    ):
+        assert deployment(parser.parse_args(['launch', *words])) == expected, words
+    with pytest.raises(SystemExit):
+        deployment(parser.parse_args(['launch', '--separate', '--intra-process', 'on']))
+    with pytest.raises(SystemExit):  # argparse: not both
+        parser.parse_args(['launch', '--separate', '--composed'])

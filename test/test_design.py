@@ -182,3 +182,31 @@ def test_synthesize_refuses_a_bad_rate_and_out_needs_synthesize(tmp_path, capsys
     assert '--out needs --synthesize' in capsys.readouterr().err
     assert design_run(_args(synthesize=True, out=str(tmp_path / 'no' / 'such' / 'dir.yaml'))) == 2
     assert 'cannot write' in capsys.readouterr().err
+
+
+def test_a_stable_verdict_is_remembered_and_an_unstable_one_never(tmp_path, monkeypatch):
+    from smc_stewart.core import design
+
+    monkeypatch.setenv(design.STABLE_VERDICTS_ENV, str(tmp_path))
+    params = load_params(('system', 'limb'))
+    marker = design.stable_verdict_path(params, 1000.0)
+    assert marker.parent == tmp_path / 'stable_gains' and not marker.exists()
+    design.require_stable(params, 1000.0)
+    assert marker.is_file()
+
+    def analysed(*args):  # a remembered verdict is not analysed again
+        raise AssertionError('analysed again')
+
+    monkeypatch.setattr(design, 'check_stable', analysed)
+    design.require_stable(params, 1000.0)
+    # Other loops or another rate are another key, analysed (here: refused by the stub).
+    other = {**params, 'control.macro_observer.gain_k': 401.0}
+    assert design.stable_verdict_path(other, 1000.0) != marker
+    with pytest.raises(AssertionError, match='analysed again'):
+        design.require_stable(params, 2000.0)
+    monkeypatch.undo()
+    monkeypatch.setenv(design.STABLE_VERDICTS_ENV, str(tmp_path))
+    for _ in range(2):  # unstable: refused every time, nothing remembered
+        with pytest.raises(UnstableGains):
+            design.require_stable(params, 250.0)
+    assert sorted(p.name for p in marker.parent.iterdir()) == [marker.name]

@@ -204,16 +204,19 @@ def test_killing_one_controller_holds_every_limb(ros_processes, tmp_path):
     assert rc == 0, text
     # Ctrl-C (by PID), bridge first: its last line says so, and no node process complains
     # that its shutdown lines could not go to /rosout (the context was shut down first).
-    for proc in graph.values():
+    bridge_proc.stop()
+    others = [proc for name, proc in graph.items() if name != 'bridge']
+    for proc in others:  # the rest at once, each then waited for
+        proc.send(signal.SIGINT)
+    for proc in others:
         proc.stop()
     assert 'all limbs held' in bridge_proc.stderr_path.read_text()
     for proc in graph.values():
         assert ROSOUT_FAILURE not in proc.stderr_path.read_text(), proc.name
 
 
-@pytest.mark.parametrize(
-    'flags', [['--separate'], [], ['--composed']], ids=['processes', 'default', 'composed']
-)
+# The default deployment is the composed one (--composed names it: test_cli.py).
+@pytest.mark.parametrize('flags', [['--separate'], []], ids=['processes', 'default'])
 def test_launch_stops_every_process_on_sigterm(ros_processes, tmp_path, flags):
     composed = '--separate' not in flags
     launch = _launch(ros_processes, tmp_path, *flags)

@@ -18,7 +18,6 @@ class BridgeSettings:
         self.stale_limit = require_int(
             params, 'watchdog.stale_limit_periods', min_value=1, max_value=10000
         )
-        self.timeout_s = require_float(params, 'lockstep.timeout_s', min_value=0.001)
         self.diagnostics_period_s = require_float(params, 'diagnostics_period_s', min_value=0.01)
         self.markers_period_s = require_float(params, 'markers_period_s', min_value=0.0)
         self.timing_window = require_int(

@@ -32,6 +32,7 @@ Gains for another rate: :mod:`smc_stewart.core.gain_synthesis` (``smc-stewart de
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -291,6 +292,17 @@ def analyse(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
         raise ConfigError(f"parameter 'rate_hz' = {rate_hz!r}: must be > 0")
     cfg = LimbControlConfig.from_params(params)
     friction = LuGreParams.from_params(params)
+    # The six controllers of a composed graph analyse the same loops: once per process.
+    key = repr((cfg, friction, float(rate_hz)))
+    if key not in _ANALYSED:
+        _ANALYSED[key] = _analyse(cfg, friction, rate_hz)
+    return _ANALYSED[key]
+
+
+_ANALYSED: dict[str, DesignReport] = {}  # analyse's reports by their inputs (repr)
+
+
+def _analyse(cfg: LimbControlConfig, friction: LuGreParams, rate_hz: float) -> DesignReport:
     ts = 1.0 / rate_hz
     d = cfg.transport_delay_samples
     report = DesignReport(rate_hz=float(rate_hz))
@@ -319,6 +331,66 @@ def analyse(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
             smc_micro, uobs, um, ts, d, _plant_tf(um, ts, gain_scale=scale)
         )
     return report
+
+
+def require_stable(params: Mapping[str, Any], rate_hz: float) -> None:
+    """:func:`check_stable` for a node's start: :class:`UnstableGains` if a loop is unstable.
+
+    A verdict of stable is remembered on disk (:func:`stable_verdict_path`), keyed by the
+    analysed inputs (the loops' configuration and the rate) and by this package's core
+    sources and python-control's version: a process that starts with loops proven stable
+    before (the six controllers of a graph, every later start) then does not import
+    python-control (about 2 s of a controller process's 4 s start). An unstable verdict is
+    never remembered: it is analysed, and refused, every time.
+    """
+    marker = stable_verdict_path(params, rate_hz)
+    if marker is not None and marker.is_file():
+        return
+    check_stable(params, rate_hz)
+    if marker is not None:
+        try:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.touch()
+        except OSError:
+            pass  # a read-only cache: analysed again at the next start
+
+
+STABLE_VERDICTS_ENV = 'SMC_STEWART_CACHE_DIR'
+
+
+def stable_verdict_path(params: Mapping[str, Any], rate_hz: float):
+    """Where the stable verdict for these loops at ``rate_hz`` is remembered:
+    ``$SMC_STEWART_CACHE_DIR`` (else ``$XDG_CACHE_HOME/smc_stewart``, else
+    ``~/.cache/smc_stewart``) ``/stable_gains/<sha256>``; None if there is no home."""
+    import hashlib
+    import os
+    from pathlib import Path
+
+    base = os.environ.get(STABLE_VERDICTS_ENV)
+    if not base:
+        xdg = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+        if xdg.startswith('~'):
+            return None
+        base = os.path.join(xdg, 'smc_stewart')
+    cfg = LimbControlConfig.from_params(params)
+    friction = LuGreParams.from_params(params)
+    digest = hashlib.sha256(repr((cfg, friction, float(rate_hz))).encode())
+    digest.update(_analysis_code_fingerprint())
+    return Path(base) / 'stable_gains' / digest.hexdigest()
+
+
+@functools.cache
+def _analysis_code_fingerprint() -> bytes:
+    """The core's sources and python-control's version: a change to either is a new key."""
+    import hashlib
+    from importlib import metadata
+    from pathlib import Path
+
+    digest = hashlib.sha256(metadata.version('control').encode())
+    for path in sorted(Path(__file__).parent.glob('*.py')):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.digest()
 
 
 def check_stable(params: Mapping[str, Any], rate_hz: float) -> DesignReport:

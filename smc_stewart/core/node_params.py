@@ -18,19 +18,24 @@ __all__ = ['VALIDATORS', 'validate_bridge', 'validate_limb_controller', 'validat
 
 
 def validate_trajectory(params: dict) -> None:
-    """The trajectory node's parameters: the motion planner, the rate, diagnostics."""
+    """The trajectory node's parameters: the motion planner (built with the reference core:
+    the same parameters, without loading the kernels), the rate, diagnostics."""
+    from smc_stewart.core import compiled
     from smc_stewart.core.motion_planner import MotionPlanner
 
-    MotionPlanner.from_params(params)
+    compiled.implementation(params)
+    MotionPlanner.from_params({**params, 'core.implementation': 'reference'})
     require_float(params, 'rate_hz', min_value=1.0, max_value=20000.0)
     require_float(params, 'diagnostics_period_s', min_value=0.01)
 
 
 def validate_limb_controller(params: dict) -> None:
     """One limb controller's parameters: the limb, the mode, the loop settings, the law's
-    gains and observers (built as the node builds them), and gains stable at this rate."""
+    gains and observers (built as the node builds them, with the reference core: the same
+    parameters), and gains stable at this rate (:func:`~smc_stewart.core.design.
+    require_stable`: analysed once for a set of loops, then remembered)."""
     from smc_stewart.core import compiled
-    from smc_stewart.core.design import check_stable
+    from smc_stewart.core.design import require_stable
     from smc_stewart.core.dual_stage import MODE_NAMES, make_limb_controller
     from smc_stewart.core.limb_loop import LimbLoopSettings
 
@@ -39,10 +44,11 @@ def validate_limb_controller(params: dict) -> None:
     require_float(params, 'diagnostics_period_s', min_value=0.01)
     settings = LimbLoopSettings.from_params(params)
     compiled.implementation(params)
-    make_limb_controller(params, n_limbs=1, period_s=1.0 / settings.rate_hz, mode=mode)
+    reference = {**params, 'core.implementation': 'reference'}
+    make_limb_controller(reference, n_limbs=1, period_s=1.0 / settings.rate_hz, mode=mode)
     # Refuse gains that are unstable at this rate (UnstableGains names the loop and says how
     # to synthesize gains for it); every mode shares the same designed loops.
-    check_stable(params, settings.rate_hz)
+    require_stable(params, settings.rate_hz)
 
 
 def validate_bridge(params: dict) -> None:

@@ -173,7 +173,8 @@ class BridgeNode(GraphNode):
         self._loop_timer = None  # real time: the tick's timer, whose grid counts the periods
         if self._lockstep:
             # Poll for the lockstep deadlines; the tick itself is driven by command arrival.
-            self.create_timer(min(s.timeout_s / 5, 0.02), self._lockstep_poll, clock=steady)
+            poll_s = min(self._gate.timeout_s / 5, 0.02)
+            self.create_timer(poll_s, self._lockstep_poll, clock=steady)
         else:
             self._loop_timer = set_loop_timer(
                 self.create_timer(1.0 / s.rate_hz, self._advance_tick, clock=steady)
