@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from smc_stewart.commands.graph import STATUS_STALE_S, StatusBoard
+from smc_stewart.commands.graph import STATUS_STALE_MIN_S, StatusBoard
 from smc_stewart.core import parameter_check as pc
 from smc_stewart.core.params import ConfigError, config_dir, load_params
 from smc_stewart.launcher import check_graph_params
@@ -189,9 +189,19 @@ def _board(now_s=100.0, **bridge):
 def test_status_line_counts_only_controllers_that_report():
     board = _board()
     assert 'controllers running 6/6 |' in board.line(100.5) + ' |'
-    board.update('limb_controller_1', 0, 'running', {}, 100.0 + 2 * STATUS_STALE_S)
-    line = board.line(100.0 + 2 * STATUS_STALE_S)
+    board.update('limb_controller_1', 0, 'running', {}, 100.0 + 2 * STATUS_STALE_MIN_S)
+    line = board.line(100.0 + 2 * STATUS_STALE_MIN_S)
     assert 'controllers running 1/6 (2: silent for 6 s' in line
+
+
+def test_status_line_waits_for_the_configured_reporting_period(tmp_path):
+    assert StatusBoard.for_params([]).stale_after_s == STATUS_STALE_MIN_S  # 1 s reports
+    slow = _write(tmp_path, '/**:\n  ros__parameters:\n    diagnostics_period_s: 5.0\n')
+    board = StatusBoard.for_params([slow])
+    assert board.stale_after_s == 15.0
+    board.update('limb_controller_1', 0, 'running', {}, 100.0)
+    assert '1: silent' not in board.line(110.0)
+    assert '1: silent for 16 s' in board.line(116.0)
 
 
 def test_status_line_says_the_limbs_are_held_and_why():

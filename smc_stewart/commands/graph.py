@@ -13,8 +13,10 @@ from smc_stewart.interfaces import LIMB_NUMBERS
 
 STATUS_PERIOD_S = 2.0  # seconds between status lines of `launch`
 EXIT_POLL_S = 0.25  # seconds between checks that every process of the graph still runs
-# A node whose newest /diagnostics report is older than this (s) is shown as silent.
-STATUS_STALE_S = 3.0
+# A node whose newest /diagnostics report is older than this many of its reporting periods
+# (diagnostics_period_s), and at least STATUS_STALE_MIN_S, is shown as silent.
+STATUS_STALE_PERIODS = 3
+STATUS_STALE_MIN_S = 3.0
 
 
 def register(subparsers) -> None:
@@ -139,7 +141,7 @@ def run_launch(args: argparse.Namespace) -> int:
     graph.start()
     for name, pid in graph.pids().items():
         print(f'started {name} (pid {pid})', file=sys.stderr)
-    monitor = _StatusMonitor(_ros_args(args))
+    monitor = _StatusMonitor(_ros_args(args), StatusBoard.for_params(args.params))
     code = 0
     started = time.monotonic()
     next_line = started + STATUS_PERIOD_S
@@ -171,15 +173,28 @@ def run_launch(args: argparse.Namespace) -> int:
 class StatusBoard:
     """The graph's state condensed into one line, from the newest report of each node.
 
-    A node whose newest report is older than :data:`STATUS_STALE_S` counts as silent (a
-    process that exited, a hung node), so the line never shows a controller as running
-    after it stopped reporting; limbs the bridge holds are said to be held.
+    A node whose newest report is older than ``stale_after_s`` counts as silent (a process
+    that exited, a hung node), so the line never shows a controller as running after it
+    stopped reporting; limbs the bridge holds are said to be held.
     """
 
     LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
-    def __init__(self) -> None:
+    def __init__(self, stale_after_s: float = STATUS_STALE_MIN_S) -> None:
+        self.stale_after_s = stale_after_s
         self._status: dict[str, tuple[int, str, dict, float]] = {}
+
+    @classmethod
+    def for_params(cls, params_files) -> StatusBoard:
+        """Silent after :data:`STATUS_STALE_PERIODS` of the slowest node's reporting period
+        (``diagnostics_period_s`` of the files), at least :data:`STATUS_STALE_MIN_S`."""
+        from smc_stewart.core.params import load_params
+
+        periods = [
+            float(load_params((name,), params_files).get('diagnostics_period_s', 0.0))
+            for name in ('bridge', 'controller', 'trajectory')
+        ]
+        return cls(max(STATUS_STALE_MIN_S, STATUS_STALE_PERIODS * max(periods)))
 
     def update(self, name: str, level: int, message: str, values: dict, now_s: float) -> None:
         """The report of node ``name`` received at ``now_s`` (monotonic s)."""
@@ -195,7 +210,7 @@ class StatusBoard:
             level, message, values, seen_s = bridge
             held = values.get('state') == WatchdogState.HOLDING
             text = f'bridge {self.LEVELS.get(level, level)} {message} tick {values.get("tick")}'
-            if now_s - seen_s > STATUS_STALE_S:
+            if now_s - seen_s > self.stale_after_s:
                 text = f'bridge silent for {now_s - seen_s:.0f} s (last: {text})'
             parts.append(text)
         running, problems = 0, []
@@ -204,7 +219,7 @@ class StatusBoard:
             status = self._status.get(name)
             if status is None:
                 problems.append(f'{limb}: no report')
-            elif now_s - status[3] > STATUS_STALE_S:
+            elif now_s - status[3] > self.stale_after_s:
                 problems.append(f'{limb}: silent for {now_s - status[3]:.0f} s')
             elif status[0] != 0:
                 problems.append(f'{limb}: {self.LEVELS.get(status[0], status[0])} {status[1]}')
@@ -225,7 +240,7 @@ class StatusBoard:
 class _StatusMonitor:
     """Listens to /diagnostics and keeps a :class:`StatusBoard`."""
 
-    def __init__(self, ros_args: list[str]) -> None:
+    def __init__(self, ros_args: list[str], board: StatusBoard) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.signals import SignalHandlerOptions
@@ -236,7 +251,7 @@ class _StatusMonitor:
         rclpy.init(args=['smc_stewart_launch', *ros_args],
                    signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
         self._node = rclpy.create_node('smc_stewart_launch_monitor')
-        self.board = StatusBoard()
+        self.board = board
         self._node.create_subscription(DiagnosticArray, m.DIAGNOSTICS, self._on_diag, 50)
 
     def _on_diag(self, msg) -> None:
