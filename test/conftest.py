@@ -73,9 +73,10 @@ def compiled_kernels_cached():
     """Every numba kernel compiled once, here, before a test starts a node: the node processes
     then load them from the on-disk cache instead of each compiling them at the same time
     (a fresh clone's first graph would otherwise compile them in eight processes at once)."""
-    from smc_stewart.core.compiled import warm_up
+    from smc_stewart.core.compiled import warm_up, warm_up_in_processes
 
-    warm_up()
+    warm_up_in_processes()  # an empty cache fills one module per core at once
+    warm_up()  # then loaded here from the cache
 
 
 @pytest.fixture(scope='session')

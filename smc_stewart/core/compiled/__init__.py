@@ -28,11 +28,12 @@ import importlib
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ['IMPLEMENTATIONS', 'implementation', 'kernel', 'warm_up']
+__all__ = ['IMPLEMENTATIONS', 'implementation', 'kernel', 'warm_up', 'warm_up_in_processes']
 
 IMPLEMENTATIONS = ('compiled', 'reference')
-# Modules of this package whose ``warm_up()`` compiles their kernels.
-KERNEL_MODULES: tuple[str, ...] = ('limb_plant', 'kinematics', 'limb_law')
+# Modules of this package whose ``warm_up()`` compiles their kernels, the longest to compile
+# first (limb_law ~16 s, kinematics ~14 s, limb_plant ~4 s into an empty cache here).
+KERNEL_MODULES: tuple[str, ...] = ('limb_law', 'kinematics', 'limb_plant')
 
 
 def kernel(func=None, **options):
@@ -72,4 +73,35 @@ def warm_up(only_loaded: bool = False) -> float:
         if only_loaded and module_name not in sys.modules:
             continue
         importlib.import_module(module_name).warm_up()
+    return time.perf_counter() - start
+
+
+def warm_up_in_processes(workers: int | None = None) -> float:
+    """Compile every kernel into the on-disk cache, the modules in ``workers`` processes at
+    once (default: one per CPU), each ``python -m smc_stewart.core.compiled --module NAME``;
+    the seconds it took. numba compiles in one thread, so on two cores an empty cache fills
+    in about half the time of :func:`warm_up`. RuntimeError with a module's error output if
+    one fails.
+    """
+    import os
+    import subprocess
+    import sys
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = max(1, workers or os.cpu_count() or 1)
+    start = time.perf_counter()
+
+    def compile_module(name: str) -> None:
+        done = subprocess.run(
+            [sys.executable, '-m', __name__, '--module', name],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if done.returncode != 0:
+            raise RuntimeError(f'compiling the {name} kernels failed:\n{done.stderr[-4000:]}')
+
+    with ThreadPoolExecutor(min(workers, len(KERNEL_MODULES))) as pool:
+        list(pool.map(compile_module, KERNEL_MODULES))
     return time.perf_counter() - start
