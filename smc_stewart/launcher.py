@@ -171,11 +171,7 @@ def check_graph_params(
     instead of when the node exits.
     """
     from smc_stewart.core.node_params import VALIDATORS
-    from smc_stewart.core.parameter_check import (
-        NODE_DEFAULT_FILES,
-        check_param_files,
-        check_parameter_names,
-    )
+    from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES, check_parameter_names
     from smc_stewart.core.params import ConfigError, load_params
 
     overrides: dict[str, object] = {'use_sim_time': bool(lockstep)}
@@ -185,7 +181,6 @@ def check_graph_params(
         raise ConfigError('; '.join(map(str, unknown)))
     if backend:
         bridge_overrides['backend'] = backend
-    check_param_files(params_files)  # every unknown key of every file, at once
     nodes = [('bridge', 'bridge'), ('trajectory', 'trajectory')]
     nodes += [('limb_controller', f'limb_controller_{limb}') for limb in LIMB_NUMBERS]
     for kind, name in nodes:

@@ -292,17 +292,6 @@ def analyse(params: Mapping[str, Any], rate_hz: float) -> DesignReport:
         raise ConfigError(f"parameter 'rate_hz' = {rate_hz!r}: must be > 0")
     cfg = LimbControlConfig.from_params(params)
     friction = LuGreParams.from_params(params)
-    # The six controllers of a composed graph analyse the same loops: once per process.
-    key = repr((cfg, friction, float(rate_hz)))
-    if key not in _ANALYSED:
-        _ANALYSED[key] = _analyse(cfg, friction, rate_hz)
-    return _ANALYSED[key]
-
-
-_ANALYSED: dict[str, DesignReport] = {}  # analyse's reports by their inputs (repr)
-
-
-def _analyse(cfg: LimbControlConfig, friction: LuGreParams, rate_hz: float) -> DesignReport:
     ts = 1.0 / rate_hz
     d = cfg.transport_delay_samples
     report = DesignReport(rate_hz=float(rate_hz))

@@ -83,7 +83,6 @@ CAN_ERR_CRTL_TX_PASSIVE = 0x20
 CAN_ERR_CRTL_ACTIVE = 0x40
 
 FAULT_KINDS = ('drive_fault', 'heartbeat', 'lost_pdo', 'bus_off', 'error_passive')
-DEFAULT_FILES = ('system', 'limb', 'bridge', 'canopen')  # config/<name>.yaml read at start
 
 
 class _Drive:
@@ -403,7 +402,7 @@ def simulator_params(
 ) -> tuple[dict[str, Any], dict[str, str]]:
     """The simulator's parameters and where its bus came from.
 
-    Read as the bridge reads them: the defaults (``config/{system,limb,bridge,canopen}.yaml``),
+    Read as the bridge reads them: its default files (``NODE_DEFAULT_FILES["bridge"]``),
     then each file of ``params_files`` in order (its ``/**`` and ``bridge`` sections), so the
     same files give both the same bus. ``interface`` / ``channel`` (``--interface`` /
     ``--channel``) replace the file's values and nothing else: a udp_multicast interface
@@ -411,9 +410,10 @@ def simulator_params(
     from. Returns ``(params, bus_origin)``
     (:func:`~smc_stewart.hardware.canopen_layout.bus_origin`).
     """
+    from smc_stewart.core.parameter_check import NODE_DEFAULT_FILES
     from smc_stewart.core.params import load_params
 
-    params = load_params(DEFAULT_FILES, params_files, node_name=BRIDGE_NODE)
+    params = load_params(NODE_DEFAULT_FILES[BRIDGE_NODE], params_files, node_name=BRIDGE_NODE)
     options = {}
     if interface:
         params['canopen.bus.interface'] = interface
